@@ -28,7 +28,7 @@ _ORDERS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))  # derivative orders 
 
 def _as_float_array(value, name: str) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.array(value, dtype=np.float64)  # a copy: the caller keeps a writable input
     except (TypeError, ValueError) as exc:
         raise SurfaceError(f"{name}: expected numbers ({exc})") from None
     return arr
