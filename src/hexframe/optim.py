@@ -1,0 +1,187 @@
+"""The sparse least-squares engine that relaxation and rationalisation share.
+
+A bounded Levenberg-Marquardt method for ``min_x 1/2 |r(x)|^2`` with ``lower <= x <= upper``, where the caller
+supplies the residual vector and its sparse Jacobian (analytic, assembled from residual blocks). Each step solves
+the damped normal equations ``(J^T J + lam D) dx = -J^T r`` (D: Marquardt scaling, the diagonal of J^T J) with a
+sparse direct factorisation; variables resting on a bound with the gradient pointing outward are held (active
+set), and steps are projected onto the box. Damping follows Nielsen's gain-ratio rule.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+__all__ = ["LMSettings", "LMResult", "levenberg_marquardt", "check_jacobian", "stack_blocks"]
+
+log = logging.getLogger("hexframe")
+
+ResidualFn = Callable[[np.ndarray], tuple[np.ndarray, sp.spmatrix]]
+
+
+@dataclass(frozen=True)
+class LMSettings:
+    """Stopping rules and damping of :func:`levenberg_marquardt`.
+
+    max_iter : iterations at most
+    ftol : stop when the relative cost decrease of an accepted step is below this
+    xtol : stop when the step's largest component is below this (in the variables' units)
+    gtol : stop when the largest projected gradient component is below this
+    cost_target : stop as soon as the cost is at or below this (e.g. every residual within its tolerance)
+    lam0 : initial damping relative to the largest diagonal entry of J^T J
+    """
+
+    max_iter: int = 100
+    ftol: float = 1e-12
+    xtol: float = 1e-12
+    gtol: float = 1e-12
+    cost_target: float = 0.0
+    lam0: float = 1e-4
+
+
+@dataclass(frozen=True)
+class LMResult:
+    """x (n,), cost 1/2 |r|^2, residuals (k,), iterations, converged, reason, cost history, wall time (s)."""
+
+    x: np.ndarray
+    cost: float
+    residuals: np.ndarray
+    iterations: int
+    converged: bool
+    reason: str
+    history: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def stack_blocks(blocks: list[tuple[np.ndarray, sp.spmatrix]]) -> tuple[np.ndarray, sp.csr_matrix]:
+    """Concatenate residual blocks (r_i (k_i,), J_i (k_i, n)) into one residual vector and Jacobian."""
+    r = np.concatenate([b[0] for b in blocks])
+    jac = sp.vstack([b[1] for b in blocks], format="csr")
+    return r, jac
+
+
+def check_jacobian(fun: ResidualFn, x: np.ndarray, h: float = 1e-6, columns: np.ndarray | None = None) -> float:
+    """Largest |J_analytic - J_central_difference| over ``columns`` (default all); for tests."""
+    _, jac = fun(x)
+    jac = sp.csc_matrix(jac)
+    cols = np.arange(x.size) if columns is None else np.asarray(columns)
+    worst = 0.0
+    for c in cols:
+        e = np.zeros_like(x)
+        e[c] = h
+        fd = (fun(x + e)[0] - fun(x - e)[0]) / (2 * h)
+        worst = max(worst, float(np.max(np.abs(fd - jac[:, c].toarray().ravel()), initial=0.0)))
+    return worst
+
+
+def _solve_damped(jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, lam: float, diag: np.ndarray) -> np.ndarray:
+    """Step for the free variables: (J_f^T J_f + lam D_f) dx_f = -J_f^T r; zero elsewhere."""
+    jf = jac[:, free]
+    a = (jf.T @ jf).tocsc()
+    d = diag[free]
+    a = a + sp.diags(lam * d + 1e-15 * (1.0 + d.max(initial=0.0)), format="csc")
+    g = jf.T @ r
+    dx = np.zeros(jac.shape[1])
+    dx[free] = splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(-g)
+    return dx
+
+
+def levenberg_marquardt(
+    fun: ResidualFn,
+    x0: np.ndarray,
+    *,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    settings: LMSettings | None = None,
+    callback: Callable[[int, float], None] | None = None,
+) -> LMResult:
+    """Minimise 1/2 |r(x)|^2 subject to lower <= x <= upper.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x) -> (r, J)`` with r (k,) float and J (k, n) sparse.
+    x0 : (n,) float, the start (projected onto the bounds)
+    lower, upper : (n,) float, optional bounds (use -inf / inf for none)
+    settings : LMSettings
+    callback : callable, optional
+        ``callback(iteration, cost)`` after every iteration (progress reporting).
+
+    Returns
+    -------
+    LMResult
+    """
+    cfg = LMSettings() if settings is None else settings
+    t0 = time.perf_counter()
+    n = x0.size
+    lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, dtype=np.float64)
+    hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=np.float64)
+    x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
+    r, jac = fun(x)
+    cost = 0.5 * float(r @ r)
+    history = [cost]
+    lam = None
+    nu = 2.0
+    reason, converged = "iteration limit", False
+    it = 0
+    for it in range(1, cfg.max_iter + 1):
+        if cost <= cfg.cost_target:
+            reason, converged, it = "cost target reached", True, it - 1
+            break
+        g = jac.T @ r
+        held = ((x <= lo) & (g > 0)) | ((x >= hi) & (g < 0))
+        free = np.flatnonzero(~held)
+        if free.size == 0 or np.max(np.abs(g[free]), initial=0.0) <= cfg.gtol:
+            reason, converged, it = "gradient below gtol", True, it - 1
+            break
+        diag = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()
+        diag = np.maximum(diag, 1e-12 * max(diag.max(initial=0.0), 1.0))
+        if lam is None:
+            lam = cfg.lam0
+        accepted = False
+        for _ in range(30):
+            dx = _solve_damped(jac, r, free, lam, diag)
+            x_new = np.clip(x + dx, lo, hi)
+            step = x_new - x
+            r_new, jac_new = fun(x_new)
+            cost_new = 0.5 * float(r_new @ r_new)
+            # predicted decrease of the linear model along the projected step
+            jstep = jac @ step
+            predicted = -(g @ step) - 0.5 * float(jstep @ jstep)
+            rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
+            if cost_new < cost and rho > 0:
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                accepted = True
+                break
+            lam *= nu
+            nu *= 2.0
+            if np.max(np.abs(step), initial=0.0) <= cfg.xtol:
+                break
+        if not accepted:
+            reason, converged = "no decrease possible (local minimum at working precision)", True
+            break
+        decrease = cost - cost_new
+        x, r, jac, cost = x_new, r_new, jac_new, cost_new
+        history.append(cost)
+        if callback is not None:
+            callback(it, cost)
+        if np.max(np.abs(step), initial=0.0) <= cfg.xtol:
+            reason, converged = "step below xtol", True
+            break
+        if decrease <= cfg.ftol * max(cost + decrease, 1e-300):
+            reason, converged = "relative decrease below ftol", True
+            break
+    else:
+        it = cfg.max_iter
+    if cost <= cfg.cost_target and not converged:
+        reason, converged = "cost target reached", True
+    seconds = time.perf_counter() - t0
+    log.debug("LM: %s after %d iterations, cost %.3e, %.2fs", reason, it, cost, seconds)
+    return LMResult(x, cost, r, it, converged, reason, history, seconds)
