@@ -1,0 +1,43 @@
+"""Shared helpers for benchmark scripts: timing, peak memory, and the row format ``run.py`` prints.
+
+A benchmark script prints one JSON object per line (use :func:`emit`): ``{"bench", "case", "value", "unit",
+"target", "reference", "ok"}``. ``run.py`` runs every ``bench_*.py`` in its own process (so peak memory is the
+script's own) and prints the table. Benchmarks never fail the build; they report.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+
+def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
+    """Best wall time of ``repeat`` calls (s) and the last call's result."""
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far, MB (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def emit(bench: str, case: str, value: float, unit: str, target: str = "", reference: str = "",
+         ok: bool | None = None) -> None:
+    """Print one result row as a JSON line on stdout."""
+    row = {"bench": bench, "case": case, "value": value, "unit": unit, "target": target,
+           "reference": reference, "ok": ok}
+    print(json.dumps(row), flush=True)
+
+
+def quick() -> bool:
+    """True when run with --quick (smaller sizes, for a smoke run in tests)."""
+    return "--quick" in sys.argv
