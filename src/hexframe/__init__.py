@@ -21,6 +21,7 @@ from .errors import (
 )
 from .frame import Frame, load_frame, save_frame
 from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
+from .relax import RelaxResult, relax
 from .tessellate import tessellate
 
 __version__ = "0.1.0"
@@ -45,4 +46,6 @@ __all__ = [
     "load_surface",
     "save_surface",
     "tessellate",
+    "relax",
+    "RelaxResult",
 ]

@@ -1,0 +1,172 @@
+"""Residual terms of the quality envelope and of strut lengths, with analytic derivatives.
+
+Each function returns values and their gradients with respect to the node positions involved, as dense
+per-row arrays ``(k, t, d)`` (row, node slot, coordinate) together with the node ids ``(k, t)``. The caller
+chains 3D gradients to surface parameters with :func:`chain_to_uv` and assembles sparse Jacobians with
+:func:`assemble`. Lengths in surface units (mm), angles in radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .metrics import node_struts
+
+__all__ = [
+    "angle_triplets",
+    "sector_orientation",
+    "corner_triplets",
+    "strut_terms",
+    "angle_terms",
+    "turn_terms",
+    "chain_to_uv",
+    "assemble",
+]
+
+
+def angle_triplets(n_nodes: int, struts: np.ndarray) -> np.ndarray:
+    """The node angles of every 3-strut node as (centre, end j, end k); (3 t, 3) int64.
+
+    Rows follow :func:`hexframe.metrics.node_angles`: for each 3-strut node, its strut pairs (0, 1), (1, 2),
+    (0, 2) in :func:`hexframe.metrics.node_struts` order.
+    """
+    inc = node_struts(n_nodes, struts, 3)
+    degree = np.bincount(struts.ravel(), minlength=n_nodes)
+    idx = np.flatnonzero(degree == 3)
+    s = inc[idx]
+    a, b = struts[s, 0], struts[s, 1]
+    other = np.where(a == idx[:, None], b, a)  # (t, 3) neighbours
+    pairs = ((0, 1), (1, 2), (0, 2))
+    out = np.stack([np.column_stack([idx, other[:, i], other[:, j]]) for i, j in pairs], axis=1)
+    return out.reshape(-1, 3).astype(np.int64)
+
+
+def sector_orientation(x: np.ndarray, normals: np.ndarray, triplets: np.ndarray) -> np.ndarray:
+    """Which way round each node angle of :func:`angle_triplets` runs: (k,) float, +1 or -1.
+
+    For a triplet (i, j, k) with third neighbour l, +1 when turning counter-clockwise about ``normals[i]`` from
+    j reaches k before l (the angle's sector, the one without l, runs counter-clockwise from j to k), else -1.
+    A sector with ``o * ((x_j - x_i) x (x_k - x_i)) . n_i < 0`` is reflex (more than 180 degrees).
+    """
+    i, j, k = triplets[:, 0], triplets[:, 1], triplets[:, 2]
+    pairs = triplets.reshape(-1, 3, 3)  # per node: (0, 1), (1, 2), (0, 2) of its three neighbours
+    nb = np.stack([pairs[:, 0, 1], pairs[:, 0, 2], pairs[:, 1, 2]], axis=1)  # neighbours 0, 1, 2
+    third = nb[:, [2, 0, 1]].reshape(-1)  # the neighbour outside each pair
+    n = normals[i] / np.linalg.norm(normals[i], axis=1, keepdims=True)
+
+    def polar(t):
+        d = x[t] - x[i]
+        d = d - np.einsum("ij,ij->i", d, n)[:, None] * n
+        e1 = x[j] - x[i]
+        e1 = e1 - np.einsum("ij,ij->i", e1, n)[:, None] * n
+        e2 = np.cross(n, e1)
+        return np.mod(np.arctan2(np.einsum("ij,ij->i", d, e2), np.einsum("ij,ij->i", d, e1)), 2 * np.pi)
+
+    return np.where(polar(k) < polar(third), 1.0, -1.0)
+
+
+def corner_triplets(cells: np.ndarray) -> np.ndarray:
+    """Every corner of every cell as (previous, corner, next) node ids; (6 c, 3) int64."""
+    prev = np.roll(cells, 1, axis=1)
+    nxt = np.roll(cells, -1, axis=1)
+    return np.stack([prev, cells, nxt], axis=2).reshape(-1, 3).astype(np.int64)
+
+
+def strut_terms(x: np.ndarray, struts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Strut lengths and their gradients.
+
+    Parameters
+    ----------
+    x : (n, 3) float, node positions (mm)
+    struts : (m, 2) int
+
+    Returns
+    -------
+    length : (m,) float, mm
+    grad : (m, 2, 3) float, d length / d x of node a and node b
+    """
+    d = x[struts[:, 1]] - x[struts[:, 0]]
+    length = np.sqrt(np.einsum("ij,ij->i", d, d))
+    e = d / np.maximum(length, 1e-300)[:, None]
+    return length, np.stack([-e, e], axis=1)
+
+
+def angle_terms(x: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angles at ``triplets[:, 0]`` between the struts to ``triplets[:, 1]`` and ``triplets[:, 2]``.
+
+    Parameters
+    ----------
+    x : (n, 3) float, node positions
+    triplets : (k, 3) int, (centre, j, k)
+
+    Returns
+    -------
+    theta : (k,) float, radians in [0, pi]
+    grad : (k, 3, 3) float, d theta / d x of the centre, j and k
+    """
+    a = x[triplets[:, 1]] - x[triplets[:, 0]]
+    b = x[triplets[:, 2]] - x[triplets[:, 0]]
+    la = np.maximum(np.linalg.norm(a, axis=1), 1e-300)
+    lb = np.maximum(np.linalg.norm(b, axis=1), 1e-300)
+    ea = a / la[:, None]
+    eb = b / lb[:, None]
+    c = np.clip(np.einsum("ij,ij->i", ea, eb), -1.0, 1.0)
+    theta = np.arccos(c)
+    s = np.maximum(np.sqrt(1.0 - c * c), 1e-12)
+    ga = -(eb - c[:, None] * ea) / (la * s)[:, None]
+    gb = -(ea - c[:, None] * eb) / (lb * s)[:, None]
+    return theta, np.stack([-(ga + gb), ga, gb], axis=1)
+
+
+def turn_terms(uv: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sine of the turn at each cell corner in the parameter plane (positive: a left, convex turn).
+
+    ``s = (e1 x e2) / (|e1| |e2|)`` with ``e1 = corner - previous`` and ``e2 = next - corner``; cells are listed
+    counter-clockwise in (u, v), so a convex, non-inverted cell has every ``s > 0``.
+
+    Parameters
+    ----------
+    uv : (n, 2) float
+    triplets : (k, 3) int, (previous, corner, next)
+
+    Returns
+    -------
+    s : (k,) float in [-1, 1]
+    grad : (k, 3, 2) float, d s / d uv of previous, corner and next
+    """
+    e1 = uv[triplets[:, 1]] - uv[triplets[:, 0]]
+    e2 = uv[triplets[:, 2]] - uv[triplets[:, 1]]
+    n1 = np.einsum("ij,ij->i", e1, e1)
+    n2 = np.einsum("ij,ij->i", e2, e2)
+    den = np.sqrt(n1 * n2)
+    s = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / den
+    g1 = np.column_stack([e2[:, 1], -e2[:, 0]]) / den[:, None] - (s / n1)[:, None] * e1
+    g2 = np.column_stack([-e1[:, 1], e1[:, 0]]) / den[:, None] - (s / n2)[:, None] * e2
+    return s, np.stack([-g1, g1 - g2, g2], axis=1)
+
+
+def chain_to_uv(grad: np.ndarray, nodes: np.ndarray, su: np.ndarray, sv: np.ndarray) -> np.ndarray:
+    """Turn gradients with respect to positions (k, t, 3) into gradients with respect to (u, v) (k, t, 2).
+
+    ``su``, ``sv`` (n, 3) are the surface's first derivatives at every node; ``nodes`` (k, t) the node ids.
+    """
+    return np.stack([np.einsum("ktd,ktd->kt", grad, su[nodes]), np.einsum("ktd,ktd->kt", grad, sv[nodes])], axis=2)
+
+
+def assemble(rows: np.ndarray, nodes: np.ndarray, grad_uv: np.ndarray, column: np.ndarray, n_rows: int,
+             n_cols: int) -> sp.csr_matrix:
+    """Sparse Jacobian from per-row gradients with respect to node parameters.
+
+    Parameters
+    ----------
+    rows : (k,) int, the residual row of each gradient row (rows with no entry are simply left out)
+    nodes : (k, t) int, node ids
+    grad_uv : (k, t, 2) float, d r / d (u, v) of each node
+    column : (n, 2) int, variable index of each node's u and v, -1 where the parameter is held
+    n_rows, n_cols : shape of the result
+    """
+    col = column[nodes]  # (k, t, 2)
+    r = np.broadcast_to(rows[:, None, None], col.shape)
+    keep = col >= 0
+    return sp.csr_matrix((grad_uv[keep], (r[keep], col[keep])), shape=(n_rows, n_cols))

@@ -1,0 +1,522 @@
+"""Relaxation on the surface: nodes move in (u, v), so they stay exactly on the surface (x = S(u, v)).
+
+Two methods:
+
+``thesis``
+    The seed's ``D_R()`` (Appendix IV): each updated node's (u, v) becomes the average of its three
+    neighbours' (u, v), weighted by the three strut lengths, iterated to its fixed point (see docs/relax.md for
+    every reading of the seed made).
+``equalize``
+    A bounded Levenberg-Marquardt least-squares fit of every strut length to one common length (a free
+    variable, or the user's ``target_length``) over the parameters of every movable node, with the quality
+    envelope (node angles, convex and non-inverted cells, nodes inside the domain) held by hinge penalties of
+    increasing weight and by bounds.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import envelope as env
+from . import metrics
+from .errors import SettingsError
+from .frame import Frame
+from .metrics import DEFAULT_ANGLES
+from .optim import LMSettings, levenberg_marquardt
+
+__all__ = ["relax", "RelaxResult", "METHODS", "BOUNDARY_MODES", "held_parameters"]
+
+log = logging.getLogger("hexframe")
+
+METHODS = ("equalize", "thesis")
+BOUNDARY_MODES = ("fixed", "slide", "free")
+
+_BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
+
+
+@dataclass(frozen=True, eq=False)
+class RelaxResult:
+    """The outcome of :func:`relax`.
+
+    frame : Frame, the relaxed frame (nodes on the surface, same topology and row numbers)
+    report : dict, JSON-serialisable summary (before/after lengths, angles, envelope, iterations, timing)
+    movement : (n,) float, 3D distance each node moved (surface units)
+    history : list of float, the optimiser's cost after each accepted iteration (all phases)
+    """
+
+    frame: Frame
+    report: dict[str, Any]
+    movement: np.ndarray
+    history: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        m = np.array(self.movement, dtype=np.float64, copy=True)
+        m.setflags(write=False)
+        object.__setattr__(self, "movement", m)
+
+
+# ----------------------------------------------------------------------------------------------- settings
+def _check_angles(angles) -> tuple[float, float]:
+    try:
+        lo, hi = float(angles[0]), float(angles[1])
+        if len(angles) != 2:
+            raise ValueError
+    except (TypeError, ValueError, IndexError):
+        raise SettingsError(f"angles: expected (min, max) in degrees, got {angles!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi <= 180.0):
+        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {angles!r}")
+    if hi - lo < 2.0:
+        raise SettingsError(f"angles: the range {angles!r} is narrower than 2 degrees; no honeycomb fits it")
+    return lo, hi
+
+
+def _positive(value, name: str, allow_none: bool = False) -> float | None:
+    if value is None and allow_none:
+        return None
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise SettingsError(f"{name}: expected a positive number, got {value!r}") from None
+    if not np.isfinite(f) or f <= 0:
+        raise SettingsError(f"{name}: expected a positive number, got {value!r}")
+    return f
+
+
+def _count(value, name: str) -> int:
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}") from None
+    if not np.isfinite(f) or f != int(f) or f < 1:
+        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}")
+    return int(f)
+
+
+# ----------------------------------------------------------------------------------------------- boundary
+def held_parameters(frame: Frame, surface, boundary: str) -> np.ndarray:
+    """Which node parameters a relaxation holds: (n, 2) bool, columns u and v.
+
+    ``fixed``: both parameters of every boundary node. ``free``: none. ``slide``: a boundary node holds the
+    parameter that puts it on its boundary iso-line and slides along the other; a node on two iso-lines
+    (a corner) holds both. The iso-lines are the domain's edges for layout "hex" (u = u0, u = u1, v = v0,
+    v = v1, within 1e-9 of the domain size) and, for layout "thesis", the seed grid's extreme columns and
+    rows: a boundary node in the first or last grid column p holds u, in the first or last row q holds v.
+    A boundary node on no iso-line (a frame from elsewhere) holds both.
+    """
+    if boundary not in BOUNDARY_MODES:
+        raise SettingsError(f"boundary: unknown mode {boundary!r}; choose one of {', '.join(BOUNDARY_MODES)}")
+    n = frame.n_nodes
+    b = np.asarray(frame.boundary, dtype=bool)
+    if boundary == "free":
+        return np.zeros((n, 2), dtype=bool)
+    if boundary == "fixed":
+        return np.column_stack([b, b])
+    if frame.layout == "thesis" and frame.grid is not None:
+        p, q = frame.grid[:, 0], frame.grid[:, 1]
+        on_u = b & ((p == p.min()) | (p == p.max()))
+        on_v = b & ((q == q.min()) | (q == q.max()))
+    else:
+        (u0, u1), (v0, v1) = surface.domain
+        eu = 1e-9 * max(1.0, abs(u1 - u0))
+        ev = 1e-9 * max(1.0, abs(v1 - v0))
+        u, v = frame.uv[:, 0], frame.uv[:, 1]
+        on_u = b & ((np.abs(u - u0) <= eu) | (np.abs(u - u1) <= eu))
+        on_v = b & ((np.abs(v - v0) <= ev) | (np.abs(v - v1) <= ev))
+    lost = b & ~on_u & ~on_v
+    corner = on_u & on_v
+    return np.column_stack([on_u | corner | lost, on_v | corner | lost])
+
+
+# ----------------------------------------------------------------------------------------------- thesis
+def _thesis_sets(frame: Frame) -> tuple[np.ndarray, np.ndarray, str]:
+    """The nodes the seed's D_R() updates and their three neighbours: (k,) and (k, 3) node ids, a rule name."""
+    if frame.layout == "thesis" and frame.grid is not None:
+        p, q = frame.grid[:, 0].astype(np.int64), frame.grid[:, 1].astype(np.int64)
+        num = int(frame.params["num"]) if "num" in frame.params else int(p.max()) + 2
+        size = max(num, int(p.max()) + 2, int(q.max()) + 2)
+        index = np.full((size, size), -1, dtype=np.int64)
+        index[p, q] = np.arange(frame.n_nodes)
+        # D_R(): p = 1..num-2, q = (p % 2) * 2 + 1 step 4 below num - 1, with p > 1, p < num-2, q < num-3, q > 0
+        first = (q - (p % 2) * 2 - 1) % 4 == 0
+        sel = first & (p > 1) & (p < num - 2) & (q < num - 3) & (q > 0) & (q < num - 1)
+        mov = np.flatnonzero(sel)
+        pm, qm = p[mov], q[mov]
+        nbr = np.column_stack([index[pm - 1, qm - 1], index[pm, qm + 1], index[pm + 1, qm - 1]])
+        if np.any(nbr < 0):
+            bad = int(mov[np.argmax((nbr < 0).any(axis=1))])
+            raise SettingsError(f"method 'thesis': node {bad} (grid {frame.grid[bad].tolist()}) lacks a neighbour")
+        return mov, nbr, "seed D_R(): grid nodes (p, q) of the loop, neighbours (p-1,q-1), (p,q+1), (p+1,q-1)"
+    degree = frame.degree()
+    mov = np.flatnonzero((degree == 3) & ~frame.boundary)
+    inc = metrics.node_struts(frame.n_nodes, frame.struts, 3)[mov]
+    a, b = frame.struts[inc, 0], frame.struts[inc, 1]
+    nbr = np.where(a == mov[:, None], b, a)
+    return mov, nbr, "generalised: every interior 3-strut node, simultaneous (Jacobi) update"
+
+
+def _relax_thesis(frame: Frame, surface, max_iter: int, xtol: float, callback) -> dict[str, Any]:
+    mov, nbr, rule = _thesis_sets(frame)
+    uv = np.array(frame.uv, dtype=np.float64)
+    x = surface.evaluate(uv[:, 0], uv[:, 1])  # calcpos() of every node
+    converged, reason, it, step = False, "iteration limit", 0, float("inf")
+    for it in range(1, max_iter + 1):
+        if mov.size == 0:
+            converged, reason, it = True, "no node to move", 0
+            break
+        # L1..L3 from the positions before the sweep (display() recomputes them after D_R())
+        lengths = np.linalg.norm(x[nbr] - x[mov][:, None, :], axis=2)  # (k, 3)
+        new = np.einsum("kj,kjc->kc", lengths, uv[nbr]) / lengths.sum(axis=1)[:, None]
+        step = float(np.max(np.abs(new - uv[mov])))
+        uv[mov] = new
+        x[mov] = surface.evaluate(new[:, 0], new[:, 1])
+        if callback is not None:
+            callback(it, step)
+        if step <= xtol:
+            converged, reason = True, f"largest uv move {step:.1e} below {xtol:.0e}"
+            break
+    return {"uv": uv, "nodes": x, "iterations": it, "converged": converged, "reason": reason,
+            "moved_nodes": int(mov.size), "rule": rule, "last_uv_move": step, "phases": []}
+
+
+# ----------------------------------------------------------------------------------------------- equalize
+def _barrier(slack: np.ndarray, band: float, weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """Residual ``weight (band / slack - 1)^2`` inside the band (0 beyond it, infinite at or below 0).
+
+    Smooth (C1) where the band ends, so a Gauss-Newton model sees a bound coming. Returns r and dr/dslack.
+    """
+    s = slack / band
+    inside = s < 1.0
+    ok = s > 0.0
+    q = np.where(inside & ok, 1.0 / np.where(ok, s, 1.0) - 1.0, 0.0)
+    r = np.where(ok, weight * q * q, np.inf)
+    dr = np.where(inside & ok, -2.0 * weight * q / (np.where(ok, s, 1.0) ** 2 * band), 0.0)
+    return r, dr
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The equalize least-squares problem over the free node parameters (and the common length)."""
+
+    surface: Any
+    uv0: np.ndarray  # (n, 2)
+    free: np.ndarray  # (n, 2) bool
+    column: np.ndarray  # (n, 2) int, variable of each parameter or -1
+    struts: np.ndarray
+    tri_angle: np.ndarray  # (k, 3) node angles (centre, j, k)
+    orient: np.ndarray  # (k,) +-1, see envelope.sector_orientation
+    tri_turn: np.ndarray  # (6c, 3) cell corners (previous, corner, next)
+    n_var: int
+    target: float | None
+    scale: float  # mm: the starting mean strut length (residual units)
+    lo: float  # radians: the envelope
+    hi: float
+    margin: float  # radians: how far inside the envelope the feasibility phase aims
+    band: float  # radians: width of the angle barrier
+    turn_band: float  # width of the corner-turn barrier (sine of the turn)
+
+    def uv(self, x: np.ndarray) -> np.ndarray:
+        uv = self.uv0.copy()
+        uv[self.free] = x[: self.n_var - (1 if self.target is None else 0)]
+        return uv
+
+    def _measure(self, x: np.ndarray) -> dict[str, Any]:
+        uv = self.uv(x)
+        s, su, sv = self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)
+        length, g_len = env.strut_terms(s, self.struts)
+        theta, g_ang = env.angle_terms(s, self.tri_angle)
+        # a reflex sector (more than 180 degrees) measures 2 pi - theta, so that bounds on it pull it back
+        centre = self.tri_angle[:, 0]
+        a = s[self.tri_angle[:, 1]] - s[centre]
+        b = s[self.tri_angle[:, 2]] - s[centre]
+        reflex = self.orient * np.einsum("ij,ij->i", np.cross(a, b), np.cross(su[centre], sv[centre])) < 0
+        theta = np.where(reflex, 2.0 * np.pi - theta, theta)
+        g_ang = np.where(reflex[:, None, None], -g_ang, g_ang)
+        turn, g_turn = env.turn_terms(uv, self.tri_turn)
+        return {"uv": uv, "su": su, "sv": sv, "length": length, "g_len": g_len, "theta": theta, "g_ang": g_ang,
+                "turn": turn, "g_turn": g_turn}
+
+    def _angle_jac(self, rows, dr, d, n_rows):
+        tri = self.tri_angle[rows]
+        g = env.chain_to_uv(d["g_ang"][rows], tri, d["su"], d["sv"]) * dr[:, None, None]
+        return env.assemble(rows, tri, g, self.column, n_rows, self.n_var)
+
+    def _turn_jac(self, rows, dr, d, n_rows):
+        g = d["g_turn"][rows] * dr[:, None, None]
+        return env.assemble(rows, self.tri_turn[rows], g, self.column, n_rows, self.n_var)
+
+    def feasibility(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Hinges pulling every angle into [lo + margin, hi - margin] and every corner turn above sin(margin)."""
+        d = self._measure(x)
+        theta, turn, w = d["theta"], d["turn"], self.scale
+        lo, hi, tmin = self.lo + self.margin, self.hi - self.margin, math.sin(self.margin)
+        r_ang = w * (np.maximum(lo - theta, 0.0) + np.maximum(theta - hi, 0.0))
+        act = np.flatnonzero((theta < lo) | (theta > hi))
+        j_ang = self._angle_jac(act, np.where(theta[act] < lo, -w, w), d, theta.size)
+        r_turn = w * np.maximum(tmin - turn, 0.0)
+        bad = np.flatnonzero(turn < tmin)
+        j_turn = self._turn_jac(bad, np.full(bad.size, -w), d, turn.size)
+        return np.concatenate([r_ang, r_turn]), sp.vstack([j_ang, j_turn], format="csr")
+
+    def objective(self, x: np.ndarray, weight: float) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Strut lengths minus the common length, plus barriers keeping the envelope (infinite outside it)."""
+        d = self._measure(x)
+        m = self.struts.shape[0]
+        rows = np.arange(m)
+        length = d["length"]
+        if self.target is None:
+            mu = float(x[-1])
+            r_len = self.scale * (length / mu - 1.0)
+            g_len = d["g_len"] * (self.scale / mu)
+        else:
+            mu = self.target
+            r_len = length - mu
+            g_len = d["g_len"]
+        j_len = env.assemble(rows, self.struts, env.chain_to_uv(g_len, self.struts, d["su"], d["sv"]), self.column,
+                             m, self.n_var)
+        if self.target is None:
+            j_len = j_len + sp.csr_matrix((-self.scale * length / mu**2, (rows, np.full(m, self.n_var - 1))),
+                                          shape=(m, self.n_var))
+        theta, turn = d["theta"], d["turn"]
+        r_lo, dr_lo = _barrier(theta - self.lo, self.band, weight)
+        r_hi, dr_hi = _barrier(self.hi - theta, self.band, weight)
+        k = theta.size
+        a_lo, a_hi = np.flatnonzero(dr_lo), np.flatnonzero(dr_hi)
+        j_lo = self._angle_jac(a_lo, dr_lo[a_lo], d, k)
+        j_hi = self._angle_jac(a_hi, -dr_hi[a_hi], d, k)
+        r_t, dr_t = _barrier(turn, self.turn_band, weight)
+        a_t = np.flatnonzero(dr_t)
+        j_t = self._turn_jac(a_t, dr_t[a_t], d, turn.size)
+        r = np.concatenate([r_len, r_lo, r_hi, r_t])
+        return r, sp.vstack([j_len, j_lo, j_hi, j_t], format="csr")
+
+    def worst(self, x: np.ndarray) -> dict[str, float]:
+        """Largest length residual (mm) and the smallest slacks to the envelope (degrees; corner-turn sine)."""
+        d = self._measure(x)
+        mu = float(x[-1]) if self.target is None else self.target
+        return {
+            "length": float(np.max(np.abs(d["length"] - mu), initial=0.0)),
+            "angle_slack_low_deg": float(np.degrees(np.min(d["theta"] - self.lo, initial=np.pi))),
+            "angle_slack_high_deg": float(np.degrees(np.min(self.hi - d["theta"], initial=np.pi))),
+            "corner_turn_min": float(np.min(d["turn"], initial=1.0)),
+        }
+
+    def strictly_inside(self, x: np.ndarray) -> bool:
+        d = self._measure(x)
+        return bool(np.all(d["theta"] > self.lo) and np.all(d["theta"] < self.hi) and np.all(d["turn"] > 0.0))
+
+
+def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | None, margin: float,
+             band: float) -> _Problem:
+    free = ~held
+    column = np.full(held.shape, -1, dtype=np.int64)
+    column[free] = np.arange(int(free.sum()))
+    n_var = int(free.sum()) + (1 if target is None else 0)
+    lengths = metrics.strut_lengths(frame)
+    scale = float(lengths.mean()) if lengths.size else 1.0
+    tri = env.angle_triplets(frame.n_nodes, frame.struts)
+    su, sv = surface.first_derivatives(frame.uv[:, 0], frame.uv[:, 1], clamp=True)[1:]
+    orient = env.sector_orientation(np.asarray(frame.nodes), np.cross(su, sv), tri)
+    return _Problem(
+        surface=surface, uv0=np.array(frame.uv, dtype=np.float64), free=free, column=column,
+        struts=np.asarray(frame.struts), tri_angle=tri, orient=orient, tri_turn=env.corner_triplets(frame.cells),
+        n_var=n_var, target=target, scale=scale, lo=math.radians(angles[0]), hi=math.radians(angles[1]),
+        margin=math.radians(margin), band=math.radians(band), turn_band=math.sin(math.radians(band)),
+    )
+
+
+def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
+                    band: float, ftol: float, callback) -> dict[str, Any]:
+    prob = _problem(frame, surface, held, angles, target, margin, band)
+    (u0, u1), (v0, v1) = surface.domain
+    lower = np.broadcast_to(np.array([u0, v0]), prob.uv0.shape)[prob.free]
+    upper = np.broadcast_to(np.array([u1, v1]), prob.uv0.shape)[prob.free]
+    x = prob.uv0[prob.free].copy()
+    if target is None:
+        x = np.append(x, prob.scale)
+        lower, upper = np.append(lower, 1e-9 * prob.scale), np.append(upper, np.inf)
+    base = {"moved_nodes": int(prob.free.any(axis=1).sum()), "variables": prob.n_var,
+            "mu": float(x[-1]) if target is None else target}
+    if prob.n_var == 0:
+        uv = prob.uv0
+        return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": 0,
+                "converged": True, "reason": "no free parameter", "phases": [], "history": [], "worst": {}}
+    total, history, phases = 0, [], []
+
+    def run(fun, cost_target: float, label: str, weight: float | None):
+        nonlocal x, total
+        offset = total
+
+        def progress(i, cost):
+            if callback is not None:
+                callback(offset + i, cost)
+
+        res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
+                                  settings=LMSettings(max_iter=max(max_iter - total, 1), ftol=ftol,
+                                                      cost_target=cost_target))
+        x = res.x
+        total += res.iterations
+        history.extend(res.history)
+        phases.append({"phase": label, "weight": weight, "iterations": res.iterations, "cost": res.cost,
+                       "reason": res.reason, "converged": res.converged})
+        log.debug("equalize %s: %s after %d iterations, cost %.3e", label, res.reason, res.iterations, res.cost)
+        return res
+
+    # 1. feasibility: pull every angle and corner inside the envelope (nothing else), unless already there
+    feasible = prob.strictly_inside(x)
+    if not feasible:
+        run(prob.feasibility, 0.0, "feasibility", None)
+        feasible = prob.strictly_inside(x)
+    if not feasible:
+        reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
+    else:
+        # 2. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
+        for weight in _BARRIER_WEIGHTS:
+            res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight)
+            if total >= max_iter:
+                break
+        reason, converged = res.reason, res.converged and total < max_iter
+        if total >= max_iter and not res.converged:
+            reason = "iteration limit"
+    uv = prob.uv(x)
+    return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": total,
+            "converged": converged, "reason": reason, "phases": phases, "history": history,
+            "worst": prob.worst(x), "mu": float(x[-1]) if target is None else target}
+
+
+# ----------------------------------------------------------------------------------------------- report
+def _summary(frame: Frame, tol: float) -> dict[str, Any]:
+    out = metrics.length_stats(metrics.strut_lengths(frame), tol)
+    ang = metrics.node_angles(frame.nodes, frame.struts)
+    finite = np.isfinite(ang)
+    out["angle_min"] = float(np.nanmin(ang)) if finite.any() else float("nan")
+    out["angle_max"] = float(np.nanmax(ang)) if finite.any() else float("nan")
+    return out
+
+
+def relax(
+    frame: Frame,
+    surface,
+    method: str = "equalize",
+    boundary: str = "fixed",
+    *,
+    angles: tuple[float, float] = DEFAULT_ANGLES,
+    target_length: float | None = None,
+    tol: float = 0.1,
+    max_iter: int | None = None,
+    margin: float = 0.5,
+    band: float = 2.0,
+    ftol: float = 1e-6,
+    xtol: float = 1e-10,
+    callback: Callable[[int, float], None] | None = None,
+) -> RelaxResult:
+    """Relax a frame on its surface.
+
+    Parameters
+    ----------
+    frame : Frame
+        Nodes on ``surface`` (their ``uv`` are the starting parameters).
+    surface : NurbsSurface
+    method : {"equalize", "thesis"}
+        ``equalize``: least-squares equal strut lengths under the quality envelope; ``thesis``: the seed's
+        length-weighted averaging (Appendix IV).
+    boundary : {"fixed", "slide", "free"}
+        See :func:`held_parameters`. ``thesis`` supports ``fixed`` only (the seed fixes its boundary).
+    angles : (float, float)
+        Node-angle range of the quality envelope, degrees.
+    target_length : float, optional
+        ``equalize``: fit every strut to this length (surface units); by default the common length is free.
+    tol : float
+        Tolerance for counting length variations in the report (surface units).
+    max_iter : int, optional
+        Iteration cap: optimiser iterations over all penalty phases (``equalize``, default 300) or sweeps
+        (``thesis``, default 10000).
+    margin : float
+        ``equalize``: when the start lies outside the envelope, the feasibility phase aims this many degrees
+        inside ``angles`` (and at a corner turn of at least this many degrees).
+    band : float
+        ``equalize``: width (degrees) of the barriers that keep every angle inside ``angles`` and every cell
+        corner convex while the lengths are equalised.
+    ftol : float
+        ``equalize``: a penalty phase stops when an iteration lowers the cost by less than this fraction.
+    xtol : float
+        ``thesis``: stop when no (u, v) moves by more than this.
+    callback : callable, optional
+        ``callback(iteration, value)`` after every iteration: the cost (``equalize``) or the largest uv move
+        (``thesis``).
+
+    Returns
+    -------
+    RelaxResult
+        ``.frame`` the relaxed frame, ``.report`` a JSON-ready dict, ``.movement`` (n,) 3D node movement.
+
+    Raises
+    ------
+    SettingsError
+        Unknown method or boundary mode, bad angles, tolerances or iteration cap.
+    """
+    t0 = time.perf_counter()
+    if method not in METHODS:
+        raise SettingsError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if boundary not in BOUNDARY_MODES:
+        raise SettingsError(f"boundary: unknown mode {boundary!r}; choose one of {', '.join(BOUNDARY_MODES)}")
+    lo, hi = _check_angles(angles)
+    tol = _positive(tol, "tol")
+    target = _positive(target_length, "target_length", allow_none=True)
+    margin = float(margin)
+    if not (np.isfinite(margin) and 0.0 <= margin < 0.25 * (hi - lo)):
+        raise SettingsError(f"margin: expected 0 <= margin < a quarter of the angle range, got {margin!r}")
+    if method == "thesis":
+        if boundary != "fixed":
+            raise SettingsError(f"boundary: method 'thesis' fixes the boundary as the seed does; got {boundary!r}")
+        if target is not None:
+            raise SettingsError("target_length: method 'thesis' has no target length (it averages neighbours)")
+        out = _relax_thesis(frame, surface, _count(10000 if max_iter is None else max_iter, "max_iter"),
+                            _positive(xtol, "xtol"), callback)
+    else:
+        held = held_parameters(frame, surface, boundary)
+        out = _relax_equalize(frame, surface, held, (lo, hi), target,
+                              _count(300 if max_iter is None else max_iter, "max_iter"), margin,
+                              _positive(band, "band"), _positive(ftol, "ftol"), callback)
+    new = frame.with_nodes(out["nodes"], out["uv"])
+    movement = np.linalg.norm(new.nodes - frame.nodes, axis=1)
+    disp = metrics.displacement(new.nodes, frame.nodes)
+    quality = metrics.quality(new, surface, (lo, hi))
+    report: dict[str, Any] = {
+        "method": method,
+        "boundary": boundary,
+        "tol": tol,
+        "angles": [lo, hi],
+        "nodes": frame.n_nodes,
+        "struts": frame.n_struts,
+        "moved_nodes": out["moved_nodes"],
+        "before": _summary(frame, tol),
+        "after": _summary(new, tol),
+        "movement": {"mean": disp["mean"], "max": disp["max"], "mean_abs_xyz": disp["mean_abs_xyz"]},
+        "quality": quality,
+        "envelope_ok": bool(quality["ok"]),
+        "iterations": int(out["iterations"]),
+        "converged": bool(out["converged"]),
+        "reason": out["reason"],
+        "phases": out["phases"],
+    }
+    if method == "thesis":
+        report["rule"] = out["rule"]
+        report["last_uv_move"] = out["last_uv_move"]
+    else:
+        report["common_length"] = out["mu"]
+        report["target_length"] = target
+        report["worst_residuals"] = out["worst"]
+        if not quality["ok"]:
+            report["reason"] = f"{report['reason']}; quality envelope NOT met"
+    report["seconds"] = time.perf_counter() - t0
+    log.info("relax %s/%s: variations %d -> %d, envelope %s, %.2fs", method, boundary,
+             report["before"]["variations"], report["after"]["variations"], quality["ok"], report["seconds"])
+    return RelaxResult(new, report, movement, list(out.get("history", [])))
