@@ -20,8 +20,8 @@ from .errors import (
     SurfaceFormatError,
 )
 from .frame import Frame, load_frame, save_frame
-from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
 from .relax import RelaxResult, relax
+from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
 from .tessellate import tessellate
 
 __version__ = "0.1.0"

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
+from scipy.sparse.linalg import cg, splu
 
 __all__ = ["LMSettings", "LMResult", "levenberg_marquardt", "check_jacobian", "stack_blocks"]
 
@@ -35,6 +35,10 @@ class LMSettings:
     gtol : stop when the largest projected gradient component is below this
     cost_target : stop as soon as the cost is at or below this (e.g. every residual within its tolerance)
     lam0 : initial damping relative to the largest diagonal entry of J^T J
+    solver : "lu" (sparse direct, exact) or "cg" (Jacobi-preconditioned conjugate gradients, inexact: for
+        very large problems, where the direct factorisation's fill grows too fast)
+    permc_spec : column ordering of the "lu" solver (scipy.sparse.linalg.splu)
+    cg_rtol, cg_maxiter : relative residual and iteration cap of the "cg" solver
     """
 
     max_iter: int = 100
@@ -43,6 +47,10 @@ class LMSettings:
     gtol: float = 1e-12
     cost_target: float = 0.0
     lam0: float = 1e-4
+    solver: str = "lu"
+    permc_spec: str = "MMD_AT_PLUS_A"
+    cg_rtol: float = 1e-3
+    cg_maxiter: int = 500
 
 
 @dataclass(frozen=True)
@@ -80,15 +88,21 @@ def check_jacobian(fun: ResidualFn, x: np.ndarray, h: float = 1e-6, columns: np.
     return worst
 
 
-def _solve_damped(jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, lam: float, diag: np.ndarray) -> np.ndarray:
+def _solve_damped(jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, lam: float, diag: np.ndarray,
+                  cfg: LMSettings | None = None) -> np.ndarray:
     """Step for the free variables: (J_f^T J_f + lam D_f) dx_f = -J_f^T r; zero elsewhere."""
+    cfg = LMSettings() if cfg is None else cfg
     jf = jac[:, free]
     a = (jf.T @ jf).tocsc()
     d = diag[free]
     a = a + sp.diags(lam * d + 1e-15 * (1.0 + d.max(initial=0.0)), format="csc")
     g = jf.T @ r
     dx = np.zeros(jac.shape[1])
-    dx[free] = splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(-g)
+    if cfg.solver == "cg":
+        pre = sp.diags(1.0 / a.diagonal())
+        dx[free], _ = cg(a.tocsr(), -g, rtol=cfg.cg_rtol, maxiter=cfg.cg_maxiter, M=pre)
+    else:
+        dx[free] = splu(a, permc_spec=cfg.permc_spec, options={"SymmetricMode": True}).solve(-g)
     return dx
 
 
@@ -146,7 +160,7 @@ def levenberg_marquardt(
             lam = cfg.lam0
         accepted = False
         for _ in range(30):
-            dx = _solve_damped(jac, r, free, lam, diag)
+            dx = _solve_damped(jac, r, free, lam, diag, cfg)
             x_new = np.clip(x + dx, lo, hi)
             step = x_new - x
             r_new, jac_new = fun(x_new)

@@ -39,6 +39,7 @@ log = logging.getLogger("hexframe")
 METHODS = ("equalize", "thesis")
 BOUNDARY_MODES = ("fixed", "slide", "free")
 
+_DIRECT_LIMIT = 20_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
 
 
@@ -137,7 +138,10 @@ def held_parameters(frame: Frame, surface, boundary: str) -> np.ndarray:
 
 # ----------------------------------------------------------------------------------------------- thesis
 def _thesis_sets(frame: Frame) -> tuple[np.ndarray, np.ndarray, str]:
-    """The nodes the seed's D_R() updates and their three neighbours: (k,) and (k, 3) node ids, a rule name."""
+    """The nodes the seed's D_R() updates and their three neighbours: (k,) and (k, 3) node ids, a rule name.
+
+    Raises SettingsError for frames not of layout "thesis" (no seed grid to read the rule from).
+    """
     if frame.layout == "thesis" and frame.grid is not None:
         p, q = frame.grid[:, 0].astype(np.int64), frame.grid[:, 1].astype(np.int64)
         num = int(frame.params["num"]) if "num" in frame.params else int(p.max()) + 2
@@ -154,12 +158,10 @@ def _thesis_sets(frame: Frame) -> tuple[np.ndarray, np.ndarray, str]:
             bad = int(mov[np.argmax((nbr < 0).any(axis=1))])
             raise SettingsError(f"method 'thesis': node {bad} (grid {frame.grid[bad].tolist()}) lacks a neighbour")
         return mov, nbr, "seed D_R(): grid nodes (p, q) of the loop, neighbours (p-1,q-1), (p,q+1), (p+1,q-1)"
-    degree = frame.degree()
-    mov = np.flatnonzero((degree == 3) & ~frame.boundary)
-    inc = metrics.node_struts(frame.n_nodes, frame.struts, 3)[mov]
-    a, b = frame.struts[inc, 0], frame.struts[inc, 1]
-    nbr = np.where(a == mov[:, None], b, a)
-    return mov, nbr, "generalised: every interior 3-strut node, simultaneous (Jacobi) update"
+    raise SettingsError(
+        f"method 'thesis': the seed's D_R() is defined on its own grid (layout 'thesis', with grid indices); "
+        f"this frame has layout {frame.layout!r}. Use method='equalize', or tessellate with layout='thesis'"
+    )
 
 
 def _relax_thesis(frame: Frame, surface, max_iter: int, xtol: float, callback) -> dict[str, Any]:
@@ -333,8 +335,10 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
-                    band: float, ftol: float, callback) -> dict[str, Any]:
+                    band: float, ftol: float, solver: str | None, callback) -> dict[str, Any]:
     prob = _problem(frame, surface, held, angles, target, margin, band)
+    if solver is None:
+        solver = "cg" if prob.n_var > _DIRECT_LIMIT else "lu"
     (u0, u1), (v0, v1) = surface.domain
     lower = np.broadcast_to(np.array([u0, v0]), prob.uv0.shape)[prob.free]
     upper = np.broadcast_to(np.array([u1, v1]), prob.uv0.shape)[prob.free]
@@ -360,7 +364,8 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
 
         res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
                                   settings=LMSettings(max_iter=max(max_iter - total, 1), ftol=ftol,
-                                                      cost_target=cost_target))
+                                                      cost_target=cost_target, solver=solver,
+                                                      permc_spec="COLAMD"))
         x = res.x
         total += res.iterations
         history.extend(res.history)
@@ -413,6 +418,7 @@ def relax(
     max_iter: int | None = None,
     margin: float = 0.5,
     band: float = 2.0,
+    linear_solver: str | None = None,
     ftol: float = 1e-6,
     xtol: float = 1e-10,
     callback: Callable[[int, float], None] | None = None,
@@ -444,8 +450,12 @@ def relax(
     band : float
         ``equalize``: width (degrees) of the barriers that keep every angle inside ``angles`` and every cell
         corner convex while the lengths are equalised.
+    linear_solver : {"lu", "cg"}, optional
+        ``equalize``: how each step's damped normal equations are solved: sparse LU (exact) or
+        Jacobi-preconditioned conjugate gradients (inexact, for large frames); by default LU up to 20,000
+        unknowns, CG beyond.
     ftol : float
-        ``equalize``: a penalty phase stops when an iteration lowers the cost by less than this fraction.
+        ``equalize``: a phase stops when an iteration lowers the cost by less than this fraction.
     xtol : float
         ``thesis``: stop when no (u, v) moves by more than this.
     callback : callable, optional
@@ -468,6 +478,8 @@ def relax(
     if boundary not in BOUNDARY_MODES:
         raise SettingsError(f"boundary: unknown mode {boundary!r}; choose one of {', '.join(BOUNDARY_MODES)}")
     lo, hi = _check_angles(angles)
+    if linear_solver not in (None, "lu", "cg"):
+        raise SettingsError(f"linear_solver: expected 'lu', 'cg' or None, got {linear_solver!r}")
     tol = _positive(tol, "tol")
     target = _positive(target_length, "target_length", allow_none=True)
     margin = float(margin)
@@ -484,7 +496,7 @@ def relax(
         held = held_parameters(frame, surface, boundary)
         out = _relax_equalize(frame, surface, held, (lo, hi), target,
                               _count(300 if max_iter is None else max_iter, "max_iter"), margin,
-                              _positive(band, "band"), _positive(ftol, "ftol"), callback)
+                              _positive(band, "band"), _positive(ftol, "ftol"), linear_solver, callback)
     new = frame.with_nodes(out["nodes"], out["uv"])
     movement = np.linalg.norm(new.nodes - frame.nodes, axis=1)
     disp = metrics.displacement(new.nodes, frame.nodes)

@@ -1,0 +1,67 @@
+"""Relaxation on the surface: the thesis case (seed method and equalize), and time per iteration vs size."""
+
+from __future__ import annotations
+
+import time
+
+import hexframe as hf
+from common import emit, peak_rss_mb, quick
+
+
+def _thesis_case(srf) -> None:
+    frame = hf.tessellate(srf, layout="thesis", num=50)
+    t0 = time.perf_counter()
+    seed = hf.relax(frame, srf, method="thesis")
+    t = time.perf_counter() - t0
+    rep = seed.report
+    emit("relax", "thesis method, thesis case: variations at 0.1 mm", rep["after"]["variations"], "count",
+         f"< {rep['before']['variations']} (start)", "seed 437 -> 316", rep["after"]["variations"] <
+         rep["before"]["variations"])
+    emit("relax", "thesis method, thesis case: time", t, "s", "", "", None)
+    for boundary, std_bar, var_bar in (("fixed", 3.0, 200), ("slide", 1.0, 80), ("free", None, None)):
+        t0 = time.perf_counter()
+        res = hf.relax(frame, srf, method="equalize", boundary=boundary)
+        t = time.perf_counter() - t0
+        after = res.report["after"]
+        ok = res.report["envelope_ok"]
+        emit("relax", f"equalize/{boundary}, thesis case: time ({res.report['iterations']} iterations)", t, "s",
+             "<= 1 s", "", t <= 1.0)
+        emit("relax", f"equalize/{boundary}, thesis case: strut-length std", after["std"], "mm",
+             "" if std_bar is None else f"<= {std_bar} mm", f"start {res.report['before']['std']:.2f} mm",
+             None if std_bar is None else (after["std"] <= std_bar and ok))
+        emit("relax", f"equalize/{boundary}, thesis case: variations at 0.1 mm", after["variations"], "count",
+             "" if var_bar is None else f"<= {var_bar}", "seed 316 after its relaxation",
+             None if var_bar is None else (after["variations"] <= var_bar and ok))
+
+
+def _scaling(srf) -> None:
+    sizes = ((22, 22), (70, 70)) if quick() else ((22, 22), (70, 70), (223, 223))  # ~1e3, 1e4, 1e5 nodes
+    for cells in sizes:
+        frame = hf.tessellate(srf, cells=cells)
+        iters = 10
+        t0 = time.perf_counter()
+        res = hf.relax(frame, srf, method="equalize", boundary="fixed", max_iter=iters)
+        t = time.perf_counter() - t0
+        n_it = max(res.report["iterations"], 1)
+        emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes: time per iteration ({n_it} it, "
+             f"{res.report['reason'][:40]})", t / n_it, "s", "linear in n", "", None)
+    if not quick():
+        frame = hf.tessellate(srf, cells=sizes[-1])
+        t0 = time.perf_counter()
+        res = hf.relax(frame, srf, method="equalize", boundary="fixed")
+        t = time.perf_counter() - t0
+        emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes: full run ({res.report['iterations']} it, "
+             f"envelope {res.report['envelope_ok']}, std {res.report['before']['std']:.2f} -> "
+             f"{res.report['after']['std']:.2f} mm)", t, "s", "<= 60 s", "", t <= 60.0)
+        peak = peak_rss_mb()
+        emit("relax", f"equalize, peak memory, {frame.n_nodes:,} nodes", peak, "MB", "<= 2048 MB", "", peak <= 2048)
+
+
+def main() -> None:
+    srf = hf.load_surface("thesis")
+    _thesis_case(srf)
+    _scaling(srf)
+
+
+if __name__ == "__main__":
+    main()
