@@ -245,8 +245,8 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
     assert res.report["after"]["variations"] < res.report["before"]["variations"]
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 9.8 mm / 340 variations (fixed), "
-                                       "9.4 mm / 322 (slide); see docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 9.81 mm / 336 variations (fixed), "
+                                       "9.38 mm / 326 (slide); see docs/relax.md")
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("fixed", 3.0, 200), ("slide", 1.0, 80)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     after = thesis_results[boundary].report["after"]

@@ -39,7 +39,7 @@ log = logging.getLogger("hexframe")
 METHODS = ("equalize", "thesis")
 BOUNDARY_MODES = ("fixed", "slide", "free")
 
-_DIRECT_LIMIT = 20_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
+_DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
 
 
@@ -417,7 +417,7 @@ def relax(
     tol: float = 0.1,
     max_iter: int | None = None,
     margin: float = 0.5,
-    band: float = 2.0,
+    band: float = 5.0,
     linear_solver: str | None = None,
     ftol: float = 1e-6,
     xtol: float = 1e-10,
@@ -452,7 +452,7 @@ def relax(
         corner convex while the lengths are equalised.
     linear_solver : {"lu", "cg"}, optional
         ``equalize``: how each step's damped normal equations are solved: sparse LU (exact) or
-        Jacobi-preconditioned conjugate gradients (inexact, for large frames); by default LU up to 20,000
+        Jacobi-preconditioned conjugate gradients (inexact, for large frames); by default LU up to 5,000
         unknowns, CG beyond.
     ftol : float
         ``equalize``: a phase stops when an iteration lowers the cost by less than this fraction.
