@@ -40,6 +40,7 @@ METHODS = ("equalize", "thesis")
 BOUNDARY_MODES = ("fixed", "slide", "free")
 
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
+_CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
 _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
 
 
@@ -365,7 +366,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
                                   settings=LMSettings(max_iter=max(max_iter - total, 1), ftol=ftol,
                                                       cost_target=cost_target, solver=solver,
-                                                      permc_spec="COLAMD"))
+                                                      permc_spec="COLAMD", cg_rtol=_CG_RTOL))
         x = res.x
         total += res.iterations
         history.extend(res.history)
@@ -383,13 +384,12 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
     else:
         # 2. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
+        reason, converged = "iteration limit (spent in the feasibility phase)", False
         for weight in _BARRIER_WEIGHTS:
-            res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight)
             if total >= max_iter:
                 break
-        reason, converged = res.reason, res.converged and total < max_iter
-        if total >= max_iter and not res.converged:
-            reason = "iteration limit"
+            res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight)
+            reason, converged = res.reason, res.converged
     uv = prob.uv(x)
     return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": total,
             "converged": converged, "reason": reason, "phases": phases, "history": history,
@@ -508,7 +508,8 @@ def relax(
         "angles": [lo, hi],
         "nodes": frame.n_nodes,
         "struts": frame.n_struts,
-        "moved_nodes": out["moved_nodes"],
+        "movable_nodes": out["moved_nodes"],
+        "moved_nodes": int(np.count_nonzero(movement > 0.0)),
         "before": _summary(frame, tol),
         "after": _summary(new, tol),
         "movement": {"mean": disp["mean"], "max": disp["max"], "mean_abs_xyz": disp["mean_abs_xyz"]},
