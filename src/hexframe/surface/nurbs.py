@@ -91,6 +91,7 @@ class NurbsSurface:
     units: str = "mm"
     name: str = ""
     _spline: NdBSpline = field(init=False, repr=False)
+    _top: tuple[float, float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -143,6 +144,12 @@ class NurbsSurface:
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "units", str(self.units))
         object.__setattr__(self, "_spline", NdBSpline((ku, kv), hom, degree, extrapolate=False))
+        # scipy evaluates t = t_n on the span [t_{n-1}, t_n], empty when the domain's end knot is repeated
+        # there (unclamped vectors); the largest float below t_n lies in the last non-empty span instead
+        object.__setattr__(self, "_top", tuple(
+            float(k[n]) if k[n - 1] < k[n] else float(np.nextafter(k[n], -np.inf))
+            for k, n in ((ku, nu), (kv, nv))
+        ))
 
     # ------------------------------------------------------------------ properties
     @property
@@ -176,8 +183,9 @@ class NurbsSurface:
         if u.shape != v.shape:
             raise DomainError(f"u and v must have the same length, got {u.size} and {v.size}")
         (u0, u1), (v0, v1) = self.domain
+        ut, vt = self._top
         if clamp:
-            return np.clip(u, u0, u1), np.clip(v, v0, v1)
+            return np.clip(u, u0, ut), np.clip(v, v0, vt)
         for name, t, lo, hi in (("u", u, u0, u1), ("v", v, v0, v1)):
             eps = 1e-12 * max(1.0, abs(lo), abs(hi))
             bad = ~((t >= lo - eps) & (t <= hi + eps))
@@ -187,7 +195,7 @@ class NurbsSurface:
                     f"{name}[{i}] = {t[i]!r} is outside the domain [{lo:g}, {hi:g}] "
                     f"({int(bad.sum())} value(s) outside; pass clamp=True to clamp them)"
                 )
-        return np.clip(u, u0, u1), np.clip(v, v0, v1)
+        return np.clip(u, u0, ut), np.clip(v, v0, vt)
 
     def _homogeneous(self, u: np.ndarray, v: np.ndarray, order: int) -> dict[tuple[int, int], np.ndarray]:
         """Partial derivatives d^(a+b)/du^a dv^b of A(u, v) = sum N_i M_j w_ij [P_ij, 1], each (k, 4)."""
@@ -305,32 +313,126 @@ class NurbsSurface:
         gu, gv = self.sample_grid()
         uu, vv = np.meshgrid(gu, gv, indexing="ij")
         samples = self.evaluate(uu.ravel(), vv.ravel())
-        _, idx = cKDTree(samples).query(x)
-        uv = np.column_stack([uu.ravel()[idx], vv.ravel()[idx]])
-        uv = self._newton_project(x, uv, iterations, tol)
+        bu, bv = self.breaks()
+        if bu.size == 2 and bv.size == 2:  # one smooth patch: the nearest sample seeds Newton
+            _, idx = cKDTree(samples).query(x)
+            uv = np.column_stack([uu.ravel()[idx], vv.ravel()[idx]])
+            uv = self._project_by_patches(x, uv, iterations, tol)
+        else:  # creases: seed every patch met among the nearest samples (a point may have a foot on each side)
+            uv = self._multi_seed(x, uu.ravel(), vv.ravel(), samples, bu, bv, iterations, tol)
         xyz = self.evaluate(uv[:, 0], uv[:, 1])
         return uv, xyz, np.linalg.norm(xyz - x, axis=1)
 
-    def _newton_project(self, x: np.ndarray, uv: np.ndarray, iterations: int, tol: float) -> np.ndarray:
-        """Bounded, safeguarded Newton on f = |S(uv) - x|^2 / 2 from the seeds ``uv`` (k, 2); returns (k, 2)."""
+    def _multi_seed(self, x, su, sv, samples, bu, bv, iterations, tol, k_near=16, per_point=4) -> np.ndarray:
+        """Projection from the nearest sample of each of up to ``per_point`` patches found among the ``k_near``
+        nearest samples; the best result per point; (k, 2)."""
+        k_near = min(k_near, samples.shape[0])
+        _, idx = cKDTree(samples).query(x, k=k_near)
+        idx = idx.reshape(x.shape[0], k_near)
+        iu = np.clip(np.searchsorted(bu, su, side="right") - 1, 0, bu.size - 2)
+        iv = np.clip(np.searchsorted(bv, sv, side="right") - 1, 0, bv.size - 2)
+        patch = (iu * (bv.size - 1) + iv)[idx]  # (k, k_near)
+        first = np.ones_like(patch, dtype=bool)
+        for j in range(1, k_near):
+            first[:, j] = ~(patch[:, :j] == patch[:, j : j + 1]).any(axis=1)
+        first &= np.cumsum(first, axis=1) <= per_point
+        point, col = np.nonzero(first)
+        seeds = idx[point, col]
+        cand = self._project_by_patches(x[point], np.column_stack([su[seeds], sv[seeds]]), iterations, tol)
+        f = self._half_sq_dist(cand, x[point])
+        order = np.lexsort((f, point))  # per point, best first
+        best = order[np.searchsorted(point[order], np.arange(x.shape[0]))]
+        return cand[best]
+
+    def breaks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Parameters where the surface may have a crease, per direction: the domain's ends and every interior
+        knot of multiplicity >= degree (first derivatives may jump there). Between consecutive breaks the
+        surface is C1 or smoother.
+
+        Returns
+        -------
+        bu : (a,) float, bv : (b,) float, ascending, ends included
+        """
+        out = []
+        for knots, d, (lo, hi) in zip(self.knots, self.degree, self.domain, strict=True):
+            vals, counts = np.unique(knots[(knots > lo) & (knots < hi)], return_counts=True)
+            out.append(np.concatenate([[lo], vals[counts >= d], [hi]]))
+        return out[0], out[1]
+
+    def _project_by_patches(self, x: np.ndarray, uv: np.ndarray, iterations: int, tol: float) -> np.ndarray:
+        """Bounded Newton within each seed's smooth patch (between creases), then hops to a neighbouring patch
+        while the one-sided gradient on a crease points into it and the distance decreases; (k, 2)."""
+        bu, bv = self.breaks()
+        iu = np.clip(np.searchsorted(bu, uv[:, 0], side="right") - 1, 0, bu.size - 2)
+        iv = np.clip(np.searchsorted(bv, uv[:, 1], side="right") - 1, 0, bv.size - 2)
+        box = np.column_stack([iu, iv])
+        uv = self._newton_project(x, uv, iterations, tol, *self._box_bounds(box, bu, bv))
+        f = self._half_sq_dist(uv, x)
+        todo = np.arange(x.shape[0]) if bu.size > 2 or bv.size > 2 else np.zeros(0, dtype=np.int64)
+        for _ in range(bu.size + bv.size):
+            if todo.size == 0:
+                break
+            lo, hi = self._box_bounds(box[todo], bu, bv)
+            p = uv[todo]
+            g = self._gradient(p, x[todo], hi)
+            nb = np.array([bu.size - 2, bv.size - 2])
+            down = (p <= lo) & (g > 0) & (box[todo] > 0)
+            up = (p >= hi) & (g < 0) & (box[todo] < nb)
+            hop = down | up
+            moving = hop.any(axis=1)
+            todo, p, hop_box = todo[moving], p[moving], box[todo[moving]] + up[moving] - down[moving]
+            if todo.size == 0:
+                break
+            cand = self._newton_project(x[todo], p, iterations, tol, *self._box_bounds(hop_box, bu, bv))
+            fc = self._half_sq_dist(cand, x[todo])
+            better = fc < f[todo]
+            todo = todo[better]
+            uv[todo], f[todo], box[todo] = cand[better], fc[better], hop_box[better]
+        return uv
+
+    @staticmethod
+    def _box_bounds(box: np.ndarray, bu: np.ndarray, bv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-point parameter bounds (k, 2), (k, 2) of the patches ``box`` (k, 2) between breaks."""
+        lo = np.column_stack([bu[box[:, 0]], bv[box[:, 1]]])
+        hi = np.column_stack([bu[box[:, 0] + 1], bv[box[:, 1] + 1]])
+        return lo, hi
+
+    def _gradient(self, uv: np.ndarray, x: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Gradient of |S - x|^2 / 2 at ``uv`` (k, 2), one-sided from below at upper bounds ``hi``; (k, 2)."""
+        e = self._eval_params(uv, hi)
+        s, su, sv = self.first_derivatives(e[:, 0], e[:, 1])
+        r = s - x
+        return np.column_stack([_dot(r, su), _dot(r, sv)])
+
+    def _eval_params(self, uv: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """``uv`` with values on an interior upper bound moved one float below it, so that evaluation uses the
+        patch below the crease (scipy evaluates a knot with the span above it)."""
+        (_, u1), (_, v1) = self.domain
+        top = np.array([u1, v1])
+        below = np.where(hi < top, np.nextafter(hi, -np.inf), hi)
+        return np.minimum(uv, below)
+
+    def _newton_project(self, x: np.ndarray, uv: np.ndarray, iterations: int, tol: float,
+                        lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Bounded, safeguarded Newton on f = |S(uv) - x|^2 / 2 from the seeds ``uv`` (k, 2) within the per-point
+        bounds ``lo``, ``hi`` (k, 2) of smooth patches; returns (k, 2)."""
         (u0, u1), (v0, v1) = self.domain
-        lo = np.array([u0, v0])
-        hi = np.array([u1, v1])
-        scale = hi - lo
-        uv = uv.copy()
+        scale = np.array([u1 - u0, v1 - v0])
+        uv = np.clip(uv, lo, hi)
         active = np.arange(x.shape[0])
         for _ in range(iterations):
             if active.size == 0:
                 break
-            p, xa = uv[active], x[active]
-            s, su, sv, suu, suv, svv = self.derivatives(p[:, 0], p[:, 1])
+            p, xa, la, ha = uv[active], x[active], lo[active], hi[active]
+            e = self._eval_params(p, ha)
+            s, su, sv, suu, suv, svv = self.derivatives(e[:, 0], e[:, 1])
             r = s - xa
             f = 0.5 * _dot(r, r)
             g = np.column_stack([_dot(r, su), _dot(r, sv)])
             guu, gvv = _dot(su, su), _dot(sv, sv)
             huu, huv, hvv = guu + _dot(r, suu), _dot(su, sv) + _dot(r, suv), gvv + _dot(r, svv)
-            # active set: hold a coordinate on its bound when descent would leave the domain
-            held = ((p <= lo) & (g > 0)) | ((p >= hi) & (g < 0))
+            # active set: hold a coordinate on its bound when descent would leave the patch
+            held = ((p <= la) & (g > 0)) | ((p >= ha) & (g < 0))
             g = np.where(held, 0.0, g)
             huu = np.where(held[:, 0], guu, huu)
             hvv = np.where(held[:, 1], gvv, hvv)
@@ -343,16 +445,16 @@ class NurbsSurface:
             huu, hvv = huu + shift * guu, hvv + shift * gvv
             det = huu * hvv - huv * huv
             step = np.column_stack([huv * g[:, 1] - hvv * g[:, 0], huv * g[:, 0] - huu * g[:, 1]]) / det[:, None]
-            new = np.clip(p + step, lo, hi)
-            fn = self._half_sq_dist(new, xa)
+            new = np.clip(p + step, la, ha)
+            fn = self._half_sq_dist(self._eval_params(new, ha), xa)
             worse = fn > f
             for _ in range(16):  # backtrack only the points whose step made things worse
                 if not np.any(worse):
                     break
                 i = np.flatnonzero(worse)
                 step[i] *= 0.5
-                new[i] = np.clip(p[i] + step[i], lo, hi)
-                fn[i] = self._half_sq_dist(new[i], xa[i])
+                new[i] = np.clip(p[i] + step[i], la[i], ha[i])
+                fn[i] = self._half_sq_dist(self._eval_params(new[i], ha[i]), xa[i])
                 worse[i] = fn[i] > f[i]
             new[worse] = p[worse]
             moved = np.max(np.abs(new - p) / scale, axis=1)
