@@ -192,7 +192,7 @@ class NurbsSurface:
             if np.any(bad):
                 i = int(np.argmax(bad))
                 raise DomainError(
-                    f"{name}[{i}] = {t[i]!r} is outside the domain [{lo:g}, {hi:g}] "
+                    f"{name}[{i}] = {float(t[i])!r} is outside the domain [{lo:g}, {hi:g}] "
                     f"({int(bad.sum())} value(s) outside; pass clamp=True to clamp them)"
                 )
         return np.clip(u, u0, ut), np.clip(v, v0, vt)
