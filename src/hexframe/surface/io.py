@@ -52,8 +52,12 @@ def _numbers(value: Any, where: str, depth: int) -> np.ndarray:
         if level == 0:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise SurfaceFormatError(f"{path}: expected a number, got {json.dumps(v)[:40]}")
-            if not math.isfinite(v):
-                raise SurfaceFormatError(f"{path}: must be finite, got {v}")
+            try:
+                finite = math.isfinite(v)
+            except OverflowError:  # an integer beyond the float range
+                finite = False
+            if not finite:
+                raise SurfaceFormatError(f"{path}: must be finite, got {str(v)[:40]}")
             return
         if not isinstance(v, list):
             raise SurfaceFormatError(f"{path}: expected a list, got {json.dumps(v)[:40]}")
@@ -176,15 +180,32 @@ def to_rhino(surface: NurbsSurface):
     return srf
 
 
-_UNIT_NAMES = {"Millimeters": "mm", "Centimeters": "cm", "Meters": "m", "Inches": "in", "Feet": "ft"}
+_UNIT_NAMES = {"Millimeters": "mm", "Centimeters": "cm", "Decimeters": "dm", "Meters": "m", "Kilometers": "km",
+               "Microns": "um", "Inches": "in", "Feet": "ft", "Yards": "yd", "Miles": "mi"}
 
 
 def _model_units(model) -> str:
+    """The model's unit as a short name; "mm" for a unitless model; Rhino's own (lower-case) name for units
+    without a short name here, rather than a wrong one."""
     try:
         name = str(model.Settings.ModelUnitSystem).split(".")[-1]
     except AttributeError:
         return "mm"
-    return _UNIT_NAMES.get(name, "mm")
+    if name in ("None", "Unset"):
+        return "mm"
+    return _UNIT_NAMES.get(name, name.lower())
+
+
+def _set_model_units(model, units: str) -> None:
+    r = _rhino3dm()
+    rhino_name = {v: k for k, v in _UNIT_NAMES.items()}.get(units)
+    if rhino_name is None:
+        rhino_name = next((n for n in dir(r.UnitSystem) if n.lower() == units.lower()), None)
+    if rhino_name is None:
+        raise SurfaceFormatError(
+            f"units: {units!r} has no Rhino unit system; use one of {', '.join(_UNIT_NAMES.values())}"
+        )
+    model.Settings.ModelUnitSystem = getattr(r.UnitSystem, rhino_name)
 
 
 def _surfaces_in(model) -> list[tuple[str, Any]]:
@@ -245,6 +266,7 @@ def write_3dm(surface: NurbsSurface, path: str | os.PathLike, name: str | None =
     r = _rhino3dm()
     path = Path(path)
     model = r.File3dm()
+    _set_model_units(model, surface.units)
     attrs = r.ObjectAttributes()
     attrs.Name = name if name is not None else (surface.name or "surface")
     model.Objects.AddSurface(to_rhino(surface), attrs)
