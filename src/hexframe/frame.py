@@ -92,6 +92,8 @@ class Frame:
         for name, arr in (("nodes", nodes), ("uv", uv), ("struts", struts), ("cells", cells), ("boundary", boundary)):
             object.__setattr__(self, name, _frozen(arr))
         object.__setattr__(self, "grid", None if grid is None else _frozen(grid))
+        if not isinstance(self.params, Mapping):
+            raise FrameError(f"params: expected a mapping of layout parameters, got {type(self.params).__name__}")
         object.__setattr__(self, "layout", str(self.layout))
         object.__setattr__(self, "params", dict(self.params))
 
@@ -167,10 +169,17 @@ def save_frame(frame: Frame, path: str | os.PathLike, extra: Mapping[str, Any] |
     """Write ``frame`` (and optional extra JSON fields) to ``path`` atomically (temporary file, then rename)."""
     path = Path(path)
     d = frame.to_dict()
-    if extra:
+    if extra is not None:
+        clash = sorted(set(extra) & set(d))
+        if clash:
+            raise FrameError(f"extra: field(s) {', '.join(repr(k) for k in clash)} would overwrite the frame's own")
         d.update(extra)
+    try:
+        text = json.dumps(d)
+    except (TypeError, ValueError) as exc:
+        raise FrameError(f"{path}: frame params or extra fields are not JSON-serialisable ({exc})") from None
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(d))
+    tmp.write_text(text)
     os.replace(tmp, path)
     return path
 
