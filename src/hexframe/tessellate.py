@@ -206,12 +206,12 @@ def _thesis_frame(surface: NurbsSurface, num: int) -> Frame:
 def _thesis_cells(grid: np.ndarray, struts: np.ndarray, index: np.ndarray, num: int) -> np.ndarray:
     """Hexagons of the seed grid whose six struts all exist, counter-clockwise in (u, v).
 
-    Around a pair's second node ``(p, q+1)`` the hexagon is
-    ``(p, q+1) -> (p+1, q+2) -> (p+1, q+3) -> (p, q+4) -> (p-1, q+3) -> (p-1, q+2)``.
+    Every grid node ``(p, q)`` is tried as a hexagon's bottom (lowest-q) node; the hexagon is
+    ``(p, q) -> (p+1, q+1) -> (p+1, q+2) -> (p, q+3) -> (p-1, q+2) -> (p-1, q+1)``. (Trying only the second
+    nodes of the seed's pairs missed the hexagons that rest on the q = 0 nodes.)
     """
-    first = grid[(grid[:, 1] - (grid[:, 0] % 2) * 2 - 1) % 4 == 0]  # first nodes of pairs, (p, q)
-    p, q = first[:, 0], first[:, 1]
-    offsets = [(0, 1), (1, 2), (1, 3), (0, 4), (-1, 3), (-1, 2)]
+    p, q = grid[:, 0], grid[:, 1]
+    offsets = [(0, 0), (1, 1), (1, 2), (0, 3), (-1, 2), (-1, 1)]
     cand_p = np.column_stack([p + dp for dp, _ in offsets])
     cand_q = np.column_stack([q + dq for _, dq in offsets])
     inside = (cand_p >= 0) & (cand_p < num) & (cand_q >= 0) & (cand_q < num)
