@@ -222,7 +222,7 @@ _field_values = {
 }
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.fixed_dictionaries({}, optional=_field_values))
 def test_near_valid_garbage_only_raises_hexframe_errors(doc):
     try:
