@@ -127,8 +127,8 @@ def test_distinct_lengths_against_loop():
     values = rng.uniform(40, 60, 500)
     for tol in (0.1, 0.5, 2.0):
         assert metrics.distinct_lengths(values, tol) == len({round(v / tol) for v in values})
-    # rounding can only merge values within one step of each other: never fewer than variations at 2 tol
-    assert metrics.distinct_lengths(values, 0.1) >= metrics.variations(values, 0.2)
+        # each rounding bin spans at most tol, so the bins are a cover: never fewer than the minimum
+        assert metrics.distinct_lengths(values, tol) >= metrics.variations(values, tol)
 
 
 @pytest.mark.parametrize("tol", [0.0, -0.1, float("nan"), float("inf"), "x", None])
