@@ -394,3 +394,19 @@ def test_3dm_unknown_units_refused(tmp_path):
     with pytest.raises(SurfaceFormatError, match="units: 'cubits' has no Rhino unit system"):
         io.write_3dm(srf, tmp_path / "c.3dm")
     assert not list(tmp_path.iterdir())
+
+
+def test_examples_in_formats_doc_load():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "formats.md").read_text()
+    blocks = [json.loads(b) for b in re.findall(r"```json\n(.*?)```", text, flags=re.S)]
+    assert len(blocks) == 2
+    srf = io.surface_from_dict(blocks[0])
+    _same(srf, examples.hypar())
+    frame = hf.Frame.from_dict(blocks[1])
+    want = hf.tessellate(examples.plane((173.20508075688772, 200.0)), cells=(1, 1))
+    np.testing.assert_array_equal(frame.nodes, want.nodes)
+    np.testing.assert_array_equal(frame.cells, want.cells)
+    assert frame.params == want.params
