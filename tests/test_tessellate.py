@@ -166,6 +166,15 @@ def test_hex_topology_boundary_and_degrees(name, cells, orientation):
     np.testing.assert_array_equal(frame.boundary, deg < 3)
     assert np.all(deg[~frame.boundary] == 3)
     assert np.all(deg >= 1) and np.all(deg <= 3)
+    # boundary nodes have 2 struts, except that with an even number of cell rows across the straight direction
+    # the two far corners are outward nodes with a single (zig-zag) strut, in no cell
+    rows = cells[1] if orientation == "v" else cells[0]
+    spikes = np.flatnonzero(deg == 1)
+    assert spikes.size == (2 if rows % 2 == 0 else 0)
+    (u0, u1), (v0, v1) = srf.domain
+    for k in spikes:
+        assert frame.uv[k, 0] in (u0, u1) and frame.uv[k, 1] in (v0, v1)
+        assert k not in frame.cells
     # boundary nodes lie exactly on the domain's edges, and every edge carries nodes
     assert np.all(_on_edge(frame, srf.domain)[frame.boundary])
     (u0, u1), (v0, v1) = srf.domain
