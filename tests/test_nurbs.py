@@ -275,9 +275,12 @@ def test_outside_domain_raises_unless_clamped():
     np.testing.assert_array_equal(srf.evaluate([0.75 + 1e-14], [0.5]), srf.evaluate([0.75], [0.5]))
 
 
-def test_u_v_length_mismatch():
+def test_u_v_length_mismatch_and_non_numbers():
     with pytest.raises(DomainError, match="same length"):
         examples.thesis().evaluate([0.3, 0.4], [0.5])
+    for bad in ("a", object(), [[0.3], [0.4, 0.5]]):
+        with pytest.raises(DomainError, match="u, v: expected numbers"):
+            examples.thesis().evaluate(bad, 0.5)
 
 
 # ---------------------------------------------------------------------- construction errors
@@ -310,6 +313,8 @@ KU, KV = [0, 0, 0, 0.5, 1, 1, 1], [0, 0, 1, 2, 2]
         ({"degree": (2.5, 1)}, "degree: expected two integers"),
         ({"degree": ("two", 1)}, "degree: expected two integers"),
         ({"degree": (2, 1, 1)}, "degree: expected two integers"),
+        ({"degree": "21"}, "degree: expected two integers"),
+        ({"degree": (True, 1)}, "degree: expected two integers"),
     ],
 )
 def test_constructor_errors_name_the_problem(kwargs, match):

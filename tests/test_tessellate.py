@@ -264,3 +264,8 @@ def test_determinism():
 def test_settings_errors(kwargs, match):
     with pytest.raises(SettingsError, match=match):
         hf.tessellate(SURFACES["thesis"], **kwargs)
+
+
+def test_not_a_surface():
+    with pytest.raises(SettingsError, match="surface: expected a NurbsSurface .* got str"):
+        hf.tessellate("thesis", cells=(2, 2))

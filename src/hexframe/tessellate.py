@@ -264,6 +264,10 @@ def tessellate(
         Unknown layout, missing or non-positive density, a region outside the domain, or a density that
         would not fit in memory.
     """
+    if not isinstance(surface, NurbsSurface):
+        raise SettingsError(
+            f"surface: expected a NurbsSurface (see hexframe.load_surface), got {type(surface).__name__}"
+        )
     if layout == "thesis":
         if cells is not None or strut_length is not None or region is not None:
             raise SettingsError("layout 'thesis': density is set by num alone (no cells, strut_length, region)")

@@ -95,6 +95,8 @@ class NurbsSurface:
 
     def __post_init__(self) -> None:
         try:
+            if isinstance(self.degree, str) or any(isinstance(d, (str, bool, np.bool_)) for d in self.degree):
+                raise TypeError
             degree = tuple(int(d) for d in self.degree)
         except (TypeError, ValueError):
             raise SurfaceError(f"degree: expected two integers, got {self.degree!r}") from None
@@ -178,8 +180,11 @@ class NurbsSurface:
 
     # ------------------------------------------------------------------ evaluation
     def _params(self, u, v, clamp: bool) -> tuple[np.ndarray, np.ndarray]:
-        u = np.atleast_1d(np.asarray(u, dtype=np.float64)).ravel()
-        v = np.atleast_1d(np.asarray(v, dtype=np.float64)).ravel()
+        try:
+            u = np.atleast_1d(np.asarray(u, dtype=np.float64)).ravel()
+            v = np.atleast_1d(np.asarray(v, dtype=np.float64)).ravel()
+        except (TypeError, ValueError) as exc:
+            raise DomainError(f"u, v: expected numbers ({exc})") from None
         if u.shape != v.shape:
             raise DomainError(f"u and v must have the same length, got {u.size} and {v.size}")
         (u0, u1), (v0, v1) = self.domain
