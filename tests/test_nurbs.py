@@ -3,6 +3,8 @@ parameter checks and closest points (against a brute-force oracle)."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hexframe as hf
 from hexframe.errors import DomainError, HexframeError, SurfaceError
@@ -514,3 +516,39 @@ def test_closest_point_near_creases_matches_brute_force(name, srf):
     _, _, dist = srf.closest_point(pts)
     _, _, odist = closest_oracle(srf, pts)
     assert (dist - odist).max() <= 1e-6
+
+
+@st.composite
+def _random_knots(draw, n, p):
+    """Non-decreasing knots with random repeats (at most p + 1 equal values), clamped or not."""
+    steps = draw(st.lists(st.sampled_from([0.0, 0.0, 0.25, 0.5, 1.0, 1.7]), min_size=n + p, max_size=n + p))
+    knots = np.concatenate([[0.0], np.cumsum(steps)])
+    return knots
+
+
+@st.composite
+def _random_surface(draw):
+    p, q = draw(st.integers(1, 3)), draw(st.integers(1, 3))
+    nu, nv = draw(st.integers(p + 1, p + 4)), draw(st.integers(q + 1, q + 4))
+    ku, kv = draw(_random_knots(nu, p)), draw(_random_knots(nv, q))
+    seed = draw(st.integers(0, 2**16))
+    rng = np.random.default_rng(seed)
+    return p, q, ku, kv, rng.uniform(-100, 100, (nu, nv, 3)), rng.uniform(0.2, 5.0, (nu, nv))
+
+
+@settings(max_examples=150, deadline=None)
+@given(_random_surface())
+def test_any_valid_knot_vector_evaluates_like_de_boor(args):
+    p, q, ku, kv, cps, w = args
+    try:
+        srf = hf.NurbsSurface((p, q), (ku, kv), cps, w)
+    except SurfaceError as exc:  # empty domain or too many repeats: refused with a reason
+        assert "knots" in str(exc)
+        return
+    rng = np.random.default_rng(0)
+    u, v = _params(srf, 8, rng)
+    got = srf.evaluate(u, v)
+    want = np.array([slow_point(srf, a, b) for a, b in zip(u, v, strict=True)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * 100)
+    s, su, sv, suu, suv, svv = srf.derivatives(u, v)
+    assert all(np.all(np.isfinite(d)) for d in (s, su, sv, suu, suv, svv))
