@@ -296,7 +296,12 @@ class NurbsSurface:
 
         A global search on a sample grid (a k-d tree over every knot span) seeds a bounded Newton solve of
         min |S(u, v) - x|^2 on the domain; coordinates that reach an edge with the gradient pointing outward are
-        held there (active set), so points beyond edges and corners project onto the edge or corner.
+        held there (active set), so points beyond edges and corners project onto the edge or corner. On surfaces
+        with creases (see :meth:`breaks`) Newton works inside one smooth patch at a time, with one-sided
+        derivatives, hopping across a crease while that lowers the distance; each patch met among the 16 nearest
+        samples is tried (up to 4), since a point near a crease may have a foot on either side.
+        Far from a strongly curved surface two feet can be nearly equally distant; the nearest sample then
+        decides which one is found.
 
         Parameters
         ----------
