@@ -29,6 +29,57 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _first(a: np.ndarray):
+    """The first element as a plain Python value, for messages."""
+    return a.ravel()[:1].tolist()[0]
+
+
+def _array(value, name: str) -> np.ndarray:
+    try:
+        return np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nested lists
+        raise FrameError(f"{name}: malformed array ({exc})") from None
+
+
+def _numbers(value, name: str, width: int) -> np.ndarray:
+    """A float64 array of real numbers (no strings, no booleans); an empty input becomes (0, width)."""
+    a = _array(value, name)
+    if a.size == 0:
+        return np.zeros((0, width))
+    if a.dtype.kind not in "iuf":
+        raise FrameError(f"{name}: expected numbers, got values such as {_first(a)!r}")
+    return a.astype(np.float64)
+
+
+def _indices(value, name: str, width: int) -> np.ndarray:
+    """An (k, width) int64 array of node indices: integers, or floats holding whole numbers."""
+    a = _array(value, name)
+    if a.size == 0:
+        return np.zeros((0, width), dtype=np.int64)
+    if a.ndim != 2 or a.shape[1] != width:
+        raise FrameError(f"{name}: expected shape (k, {width}), got {a.shape}")
+    if a.dtype.kind == "f":
+        whole = np.isfinite(a) & (a == np.round(a))
+        if not whole.all():
+            i = int(np.argwhere(~whole)[0, 0])
+            raise FrameError(f"{name}[{i}]: node indices must be whole numbers, got {a[i].tolist()}")
+    elif a.dtype.kind not in "iu":
+        raise FrameError(f"{name}: expected integer node indices, got values such as {_first(a)!r}")
+    return a.astype(np.int64)
+
+
+def _flags(value, name: str) -> np.ndarray:
+    """A bool array from booleans or 0/1 integers."""
+    a = _array(value, name)
+    if a.size == 0:
+        return np.zeros(a.shape, dtype=bool)
+    if a.dtype.kind == "b":
+        return a
+    if a.dtype.kind in "iuf" and np.all((a == 0) | (a == 1)):
+        return a.astype(bool)
+    raise FrameError(f"{name}: expected booleans or 0/1, got values such as {_first(a)!r}")
+
+
 @dataclass(frozen=True, eq=False)
 class Frame:
     """A single-layer honeycomb frame.
@@ -60,15 +111,12 @@ class Frame:
     grid: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        try:
-            nodes = np.asarray(self.nodes, dtype=np.float64)
-            uv = np.asarray(self.uv, dtype=np.float64)
-            struts = np.asarray(self.struts, dtype=np.int64).reshape(-1, 2)
-            cells = np.asarray(self.cells, dtype=np.int64).reshape(-1, 6)
-            boundary = np.asarray(self.boundary, dtype=bool)
-            grid = None if self.grid is None else np.asarray(self.grid, dtype=np.int64)
-        except (TypeError, ValueError) as exc:
-            raise FrameError(f"frame arrays: {exc}") from None
+        nodes = _numbers(self.nodes, "nodes", 3)
+        uv = _numbers(self.uv, "uv", 2)
+        struts = _indices(self.struts, "struts", 2)
+        cells = _indices(self.cells, "cells", 6)
+        boundary = _flags(self.boundary, "boundary")
+        grid = None if self.grid is None else _indices(self.grid, "grid", 2)
         n = nodes.shape[0] if nodes.ndim == 2 else -1
         if nodes.ndim != 2 or nodes.shape[1] != 3:
             raise FrameError(f"nodes: expected shape (n, 3), got {nodes.shape}")
@@ -147,22 +195,22 @@ class Frame:
         missing = [k for k in ("nodes", "uv", "struts", "cells", "boundary") if k not in d]
         if missing:
             raise FrameError(f"{where}: missing field(s) {', '.join(missing)}")
+        layout = d.get("layout", "hex")
+        if not isinstance(layout, str):
+            raise FrameError(f"{where}: 'layout' must be a string, got {layout!r}")
         try:
-            n = len(d["nodes"])
             return cls(
-                nodes=np.asarray(d["nodes"], dtype=np.float64).reshape(n, 3),
-                uv=np.asarray(d["uv"], dtype=np.float64).reshape(-1, 2),
-                struts=np.asarray(d["struts"], dtype=np.int64).reshape(-1, 2),
-                cells=np.asarray(d["cells"], dtype=np.int64).reshape(-1, 6),
-                boundary=np.asarray(d["boundary"], dtype=bool),
-                layout=d.get("layout", "hex"),
+                nodes=d["nodes"],
+                uv=d["uv"],
+                struts=d["struts"],
+                cells=d["cells"],
+                boundary=d["boundary"],
+                layout=layout,
                 params=d.get("params", {}),
-                grid=None if d.get("grid") is None else np.asarray(d["grid"], dtype=np.int64).reshape(-1, 2),
+                grid=d.get("grid"),
             )
         except FrameError as exc:
             raise FrameError(f"{where}: {exc}") from None
-        except (TypeError, ValueError) as exc:
-            raise FrameError(f"{where}: malformed arrays ({exc})") from None
 
 
 def save_frame(frame: Frame, path: str | os.PathLike, extra: Mapping[str, Any] | None = None) -> Path:
