@@ -9,7 +9,8 @@ Two layouts:
     ``i + j`` is even. In lattice units a node sits at ``x = i sqrt(3)/2``, ``y = 1.5 j + (0.5 if i + j even)``,
     so every strut has unit length before the map. The domain's four edges pass through the outermost nodes:
     the first and last columns, the lower nodes of the first zig-zag row and the upper nodes of the last.
-    Those nodes are the boundary (two struts each); every other node has three; every cell is a hexagon.
+    Those nodes are the boundary (two struts each, except that with an even number of cell rows the two far
+    corners carry a single strut); every other node has three; every cell is a hexagon.
 
 ``thesis``
     The seed's own grid, transcribed from its Appendix II (see ``docs/method.md`` for every reading made).
