@@ -137,9 +137,9 @@ def turn_terms(uv: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.nda
     """
     e1 = uv[triplets[:, 1]] - uv[triplets[:, 0]]
     e2 = uv[triplets[:, 2]] - uv[triplets[:, 1]]
-    n1 = np.einsum("ij,ij->i", e1, e1)
-    n2 = np.einsum("ij,ij->i", e2, e2)
-    den = np.sqrt(n1 * n2)
+    n1 = np.maximum(np.einsum("ij,ij->i", e1, e1), 1e-300)  # coincident corners (a trial step) give s = 0
+    n2 = np.maximum(np.einsum("ij,ij->i", e2, e2), 1e-300)
+    den = np.sqrt(n1) * np.sqrt(n2)
     s = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / den
     g1 = np.column_stack([e2[:, 1], -e2[:, 0]]) / den[:, None] - (s / n1)[:, None] * e1
     g2 = np.column_stack([-e1[:, 1], e1[:, 0]]) / den[:, None] - (s / n2)[:, None] * e2
