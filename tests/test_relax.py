@@ -245,8 +245,15 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
     assert res.report["after"]["variations"] < res.report["before"]["variations"]
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 9.81 mm / 336 variations (fixed), "
-                                       "9.38 mm / 326 (slide); see docs/relax.md")
+@pytest.mark.parametrize("boundary,std_max,var_max", [("fixed", 8.0, 280), ("slide", 3.5, 160)])
+def test_thesis_case_reaches_measured_figures(thesis_results, boundary, std_max, var_max):
+    """What the warm-started solver reaches (docs/relax.md): fixed 7.62 mm / 271, slide 3.38 mm / 153."""
+    after = thesis_results[boundary].report["after"]
+    assert after["std"] <= std_max and after["variations"] <= var_max
+
+
+@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 7.62 mm / 271 variations (fixed), "
+                                       "3.38 mm / 153 (slide); see docs/relax.md")
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("fixed", 3.0, 200), ("slide", 1.0, 80)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     after = thesis_results[boundary].report["after"]

@@ -42,6 +42,9 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
 _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
+_PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
+_PENALTY_MARGIN = 4.0  # degrees: the warm start's penalty aims this far inside the envelope
+_PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,20 +260,23 @@ class _Problem:
 
     def feasibility(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges pulling every angle into [lo + margin, hi - margin] and every corner turn above sin(margin)."""
-        d = self._measure(x)
-        theta, turn, w = d["theta"], d["turn"], self.scale
-        lo, hi, tmin = self.lo + self.margin, self.hi - self.margin, math.sin(self.margin)
-        r_ang = w * (np.maximum(lo - theta, 0.0) + np.maximum(theta - hi, 0.0))
+        return self._hinges(self._measure(x), self.scale, self.margin)
+
+    def _hinges(self, d: dict[str, Any], weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Hinges ``weight (violation)`` pulling angles into [lo + margin, hi - margin] and corner turns above
+        sin(margin); rows for every angle and corner, Jacobian rows only where violated."""
+        theta, turn = d["theta"], d["turn"]
+        lo, hi, tmin = self.lo + margin, self.hi - margin, math.sin(margin)
+        r_ang = weight * (np.maximum(lo - theta, 0.0) + np.maximum(theta - hi, 0.0))
         act = np.flatnonzero((theta < lo) | (theta > hi))
-        j_ang = self._angle_jac(act, np.where(theta[act] < lo, -w, w), d, theta.size)
-        r_turn = w * np.maximum(tmin - turn, 0.0)
+        j_ang = self._angle_jac(act, np.where(theta[act] < lo, -weight, weight), d, theta.size)
+        r_turn = weight * np.maximum(tmin - turn, 0.0)
         bad = np.flatnonzero(turn < tmin)
-        j_turn = self._turn_jac(bad, np.full(bad.size, -w), d, turn.size)
+        j_turn = self._turn_jac(bad, np.full(bad.size, -weight), d, turn.size)
         return np.concatenate([r_ang, r_turn]), sp.vstack([j_ang, j_turn], format="csr")
 
-    def objective(self, x: np.ndarray, weight: float) -> tuple[np.ndarray, sp.csr_matrix]:
-        """Strut lengths minus the common length, plus barriers keeping the envelope (infinite outside it)."""
-        d = self._measure(x)
+    def _lengths(self, x: np.ndarray, d: dict[str, Any]) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Length residuals (relative to the free common length, or minus the target) and their Jacobian."""
         m = self.struts.shape[0]
         rows = np.arange(m)
         length = d["length"]
@@ -287,6 +293,19 @@ class _Problem:
         if self.target is None:
             j_len = j_len + sp.csr_matrix((-self.scale * length / mu**2, (rows, np.full(m, self.n_var - 1))),
                                           shape=(m, self.n_var))
+        return r_len, j_len
+
+    def penalty(self, x: np.ndarray, weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Lengths plus an exterior hinge penalty on the envelope (the warm start: may end slightly outside)."""
+        d = self._measure(x)
+        r_len, j_len = self._lengths(x, d)
+        r_env, j_env = self._hinges(d, weight * self.scale, margin)
+        return np.concatenate([r_len, r_env]), sp.vstack([j_len, j_env], format="csr")
+
+    def objective(self, x: np.ndarray, weight: float) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Strut lengths minus the common length, plus barriers keeping the envelope (infinite outside it)."""
+        d = self._measure(x)
+        r_len, j_len = self._lengths(x, d)
         theta, turn = d["theta"], d["turn"]
         r_lo, dr_lo = _barrier(theta - self.lo, self.band, weight)
         r_hi, dr_hi = _barrier(self.hi - theta, self.band, weight)
@@ -335,6 +354,21 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
     )
 
 
+def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30) -> np.ndarray:
+    """The point ``inside + a (target - inside)`` with the largest ``a`` in [0, 1] (bisection) that is strictly
+    inside the envelope; ``inside`` must be."""
+    if prob.strictly_inside(target):
+        return target
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        a = 0.5 * (lo + hi)
+        if prob.strictly_inside(inside + a * (target - inside)):
+            lo = a
+        else:
+            hi = a
+    return inside + lo * (target - inside)
+
+
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
                     band: float, ftol: float, solver: str | None, callback) -> dict[str, Any]:
     prob = _problem(frame, surface, held, angles, target, margin, band)
@@ -354,8 +388,9 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": 0,
                 "converged": True, "reason": "no free parameter", "phases": [], "history": [], "worst": {}}
     total, history, phases = 0, [], []
+    x_start = x.copy()
 
-    def run(fun, cost_target: float, label: str, weight: float | None):
+    def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None):
         nonlocal x, total
         offset = total
 
@@ -363,8 +398,9 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             if callback is not None:
                 callback(offset + i, cost)
 
+        budget = max_iter - total if cap is None else min(max_iter - total, cap)
         res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
-                                  settings=LMSettings(max_iter=max(max_iter - total, 1), ftol=ftol,
+                                  settings=LMSettings(max_iter=max(budget, 1), ftol=ftol,
                                                       cost_target=cost_target, solver=solver,
                                                       permc_spec="COLAMD", cg_rtol=_CG_RTOL))
         x = res.x
@@ -383,8 +419,19 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     if not feasible:
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
     else:
-        # 2. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
-        reason, converged = "iteration limit (spent in the feasibility phase)", False
+        # 2. warm start: from the start, equal lengths under an exterior envelope penalty of rising weight (it
+        # may end slightly outside); then the furthest point towards it on the segment from the feasible point
+        # that is still strictly inside. The barriers alone stall near the feasible point (many active bounds).
+        x_feasible = x.copy()
+        x = x_start.copy()
+        for weight in _PENALTY_WEIGHTS:
+            if total >= max_iter:
+                break
+            run(lambda z, w=weight: prob.penalty(z, w, math.radians(_PENALTY_MARGIN)), 0.0, "warm start", weight,
+                _PENALTY_ITER)
+        x = _furthest_inside(prob, x_feasible, x)
+        # 3. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
+        reason, converged = "iteration limit (spent before the barrier phase)", False
         for weight in _BARRIER_WEIGHTS:
             if total >= max_iter:
                 break
