@@ -1,0 +1,431 @@
+"""Rationalisation: move a frame's nodes so that every strut takes one of K standard lengths.
+
+``rationalize(frame, surface, lengths=K, tol=0.1, boundary="slide", method="solve")`` returns a
+:class:`Rationalization`. Two methods:
+
+``solve`` (default)
+    A constrained least-squares solve. Variables: each node's foot point ``(u, v)`` and normal offset ``h``
+    (``x = S(u, v) + h N``, see :mod:`hexframe.solve_terms`) and the K targets. Minimise ``sum h^2`` (closeness to
+    the surface) subject to ``|x_a - x_b| = t_{class}`` for every strut, node angles inside the envelope (hinge
+    residuals, with a small margin) and foot points inside the domain (bounds). Solved by bounded sparse
+    Levenberg-Marquardt (:mod:`hexframe.optim`) with continuation on the length weight, the strut-to-class
+    assignment revisited between stages (each strut to its nearest target), then a Gauss-Newton polish that
+    meets the length constraints to ``precision`` (minimum-norm steps in the Marquardt metric).
+``thesis``
+    The seed's particle-spring release (Appendix III), see :mod:`hexframe.release`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from . import metrics
+from .cluster import CLUSTER_METHODS, Clustering, cluster
+from .errors import SettingsError
+from .frame import Frame
+from .optim import LMSettings, levenberg_marquardt
+from .solve_terms import Terms, angle, angle_triples, assemble, closeness, length, positions
+
+__all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles"]
+
+log = logging.getLogger("hexframe")
+
+METHODS = ("solve", "thesis")
+BOUNDARY_MODES = ("fixed", "slide", "free")
+
+
+@dataclass(frozen=True, eq=False)
+class Rationalization:
+    """The result of :func:`rationalize`.
+
+    frame : Frame, the released frame (uv = the nodes' foot points on the surface)
+    targets : (K,) float, the standard lengths, ascending, surface units
+    assignment : (m,) int64, each strut's class (index into ``targets``)
+    report : dict, JSON-serialisable figures (see docs/rationalize.md)
+    deviation : (n,) float, each node's distance to the surface
+    displacement : (n, 3) float, each node's movement from the input frame
+    length_error : (m,) float, ``L - targets[assignment]``
+    """
+
+    frame: Frame
+    targets: np.ndarray
+    assignment: np.ndarray
+    report: dict[str, Any]
+    deviation: np.ndarray = field(repr=False)
+    displacement: np.ndarray = field(repr=False)
+    length_error: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("targets", "assignment", "deviation", "displacement", "length_error"):
+            a = np.array(getattr(self, name), copy=True)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def converged(self) -> bool:
+        """True when every strut is within tolerance and the envelope holds."""
+        return bool(self.report["converged"])
+
+
+def slide_roles(frame: Frame) -> np.ndarray:
+    """Which parameters of each boundary node may move in ``slide`` mode: (n, 2) bool (u free, v free).
+
+    A boundary node whose u equals the least or greatest u of the boundary nodes lies on that iso-u line and
+    slides along v; likewise for v. Nodes on two such lines (corners) and boundary nodes on none are fixed.
+    Interior rows are False (not boundary nodes).
+    """
+    b = frame.boundary
+    out = np.zeros((frame.n_nodes, 2), dtype=bool)
+    if not b.any():
+        return out
+    uv = frame.uv
+    on = np.zeros((frame.n_nodes, 2), dtype=bool)
+    for c in (0, 1):
+        vals = uv[b, c]
+        lo, hi = vals.min(), vals.max()
+        eps = 1e-9 * max(1.0, hi - lo)
+        on[:, c] = b & ((np.abs(uv[:, c] - lo) <= eps) | (np.abs(uv[:, c] - hi) <= eps))
+    single = on[:, 0] ^ on[:, 1]
+    out[:, 0] = single & on[:, 1]  # on an iso-v line: u moves
+    out[:, 1] = single & on[:, 0]
+    return out
+
+
+def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targets, angles, precision):
+    if not isinstance(frame, Frame):
+        raise SettingsError(f"frame: expected a hexframe.Frame, got {type(frame).__name__}")
+    if method not in METHODS:
+        raise SettingsError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if boundary not in BOUNDARY_MODES:
+        raise SettingsError(f"boundary: unknown mode {boundary!r}; choose one of {', '.join(BOUNDARY_MODES)}")
+    if cluster_method not in CLUSTER_METHODS:
+        raise SettingsError(
+            f"cluster: unknown method {cluster_method!r}; choose one of {', '.join(CLUSTER_METHODS)}")
+    try:
+        t = float(tol)
+    except (TypeError, ValueError):
+        raise SettingsError(f"tol: expected a positive number, got {tol!r}") from None
+    if not np.isfinite(t) or t <= 0:
+        raise SettingsError(f"tol: expected a positive number, got {tol!r}")
+    if targets is None and cluster_method != "cover":
+        try:
+            k = float(lengths)
+        except (TypeError, ValueError):
+            raise SettingsError(f"lengths: expected a positive whole number of targets, got {lengths!r}") from None
+        if not np.isfinite(k) or k != int(k) or k < 1:
+            raise SettingsError(f"lengths: expected a positive whole number of targets, got {lengths!r}")
+    if targets is not None:
+        tg = np.asarray(targets, dtype=np.float64).ravel()
+        if tg.size == 0 or not np.all(np.isfinite(tg)) or np.any(tg <= 0):
+            raise SettingsError(f"targets: expected positive finite lengths, got {targets!r}")
+    lo, hi = float(angles[0]), float(angles[1])
+    if not 0.0 <= lo < hi <= 180.0:
+        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {angles!r}")
+    p = float(precision)
+    if not np.isfinite(p) or p <= 0 or p > t:
+        raise SettingsError(f"precision: expected a positive number no larger than tol={t:g}, got {precision!r}")
+    if frame.n_struts == 0:
+        raise SettingsError("frame: has no struts to rationalise")
+    return t
+
+
+def _initial_clustering(lengths0, lengths, tol, cluster_method, targets) -> Clustering:
+    if targets is None:
+        return cluster(lengths0, None if cluster_method == "cover" else int(lengths), cluster_method, tol)
+    tg = np.sort(np.asarray(targets, dtype=np.float64).ravel())
+    assign = np.argmin(np.abs(lengths0[:, None] - tg[None, :]), axis=1).astype(np.int64)
+    edges = np.append(tg, tg[-1])
+    return Clustering(tg, assign, edges, "given")
+
+
+def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Index of the nearest target for each value, (m,) int64 (targets ascending)."""
+    i = np.clip(np.searchsorted(targets, values), 1, max(targets.size - 1, 1))
+    if targets.size == 1:
+        return np.zeros(values.size, dtype=np.int64)
+    left = np.abs(values - targets[i - 1]) <= np.abs(values - targets[i])
+    return np.where(left, i - 1, i).astype(np.int64)
+
+
+class _Problem:
+    """The free variables of a solve and the map between them and the full vector ``[uvh (3n), targets (K)]``."""
+
+    def __init__(self, frame: Frame, surface, k: int, boundary: str, fix_targets: bool):
+        n = frame.n_nodes
+        self.n, self.k, self.surface = n, k, surface
+        free = np.ones((n, 3), dtype=bool)
+        b = frame.boundary
+        if boundary == "fixed":
+            free[b] = False
+        elif boundary == "slide":
+            roles = slide_roles(frame)
+            free[b, :2] = roles[b]
+            free[b, 2] = False
+        self.node_free = free
+        mask = np.concatenate([free.ravel(), np.full(k, not fix_targets)])
+        self.free_idx = np.flatnonzero(mask)
+        self.colmap = np.full(mask.size, -1, dtype=np.int64)
+        self.colmap[self.free_idx] = np.arange(self.free_idx.size)
+        (u0, u1), (v0, v1) = surface.domain
+        lo = np.tile([u0, v0, -np.inf], n)
+        hi = np.tile([u1, v1, np.inf], n)
+        lo = np.concatenate([lo, np.full(k, 1e-9)])
+        hi = np.concatenate([hi, np.full(k, np.inf)])
+        self.lower, self.upper = lo[self.free_idx], hi[self.free_idx]
+
+    def full(self, z0: np.ndarray, zr: np.ndarray) -> np.ndarray:
+        z = z0.copy()
+        z[self.free_idx] = zr
+        return z
+
+    def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return z[: 3 * self.n].reshape(self.n, 3), z[3 * self.n:]
+
+
+def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndarray):
+    def fun(zr: np.ndarray):
+        uvh, tg = prob.split(prob.full(z0, zr))
+        x, dx = positions(prob.surface, uvh)
+        blocks = [closeness(terms, uvh), length(terms, x, dx, tg, assignment)]
+        if terms.triples.shape[0]:
+            blocks.append(angle(terms, x, dx))
+        return assemble(blocks, prob.free_idx.size, prob.colmap)
+    return fun
+
+
+def _polish(prob: _Problem, terms: Terms, z: np.ndarray, assignment: np.ndarray, precision: float,
+            max_steps: int = 30) -> tuple[np.ndarray, int]:
+    """Gauss-Newton on the length equations alone: minimum-norm steps (Marquardt metric) until max error is tiny."""
+    t1 = Terms(terms.n, terms.struts, terms.triples, terms.k, 1.0, 1.0, 0.0)
+    steps = 0
+    for steps in range(1, max_steps + 1):
+        uvh, tg = prob.split(z)
+        x, dx = positions(prob.surface, uvh)
+        r, rows, cols, vals = length(t1, x, dx, tg, assignment)
+        if np.max(np.abs(r)) <= 1e-3 * precision:
+            return z, steps - 1
+        zr = z[prob.free_idx]
+        movable = ~((zr <= prob.lower) | (zr >= prob.upper))
+        cmap = prob.colmap.copy()
+        cmap[prob.free_idx[~movable]] = -1
+        _, jac = assemble([(r, rows, cols, vals)], prob.free_idx.size, cmap)
+        colsq = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()
+        dinv = np.where(colsq > 0, 1.0 / np.maximum(colsq, 1e-300), 0.0)
+        a = (jac @ sp.diags(dinv) @ jac.T).tocsc()
+        a = a + sp.identity(a.shape[0], format="csc") * (1e-12 * max(a.diagonal().max(initial=0.0), 1e-300))
+        y = splu(a, permc_spec="MMD_AT_PLUS_A").solve(-r)
+        dz = dinv * (jac.T @ y)
+        z = z.copy()
+        z[prob.free_idx] = np.clip(zr + dz, prob.lower, prob.upper)
+    return z, steps
+
+
+def _solve(frame: Frame, surface, clus: Clustering, *, tol: float, boundary: str, fix_targets: bool,
+           angles: tuple[float, float], margin: float, precision: float, max_iter: int, reassign: bool,
+           weights: tuple[float, ...], callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Run the continuation + polish; returns x (n,3), uv (n,2), targets, assignment and solver figures."""
+    n, k = frame.n_nodes, clus.k
+    prob = _Problem(frame, surface, k, boundary, fix_targets)
+    uvh = np.column_stack([frame.uv, np.zeros(n)])
+    x0, dx0 = positions(surface, uvh)
+    uvh[:, 2] = np.einsum("ij,ij->i", frame.nodes - x0, dx0[:, :, 2])  # offset of an off-surface start
+    z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
+    assignment = clus.assignment.copy()
+    lmean = float(metrics.strut_lengths(frame).mean())
+    lo, hi = angles[0] + margin, angles[1] - margin
+    triples = angle_triples(n, frame.struts)
+    iters, stages = 0, []
+    per_stage = max(1, max_iter // len(weights))
+    for si, w in enumerate(weights):
+        terms = Terms(n, frame.struts, triples, k, 1.0, w, 10.0 * lmean * max(w, 1.0),
+                      float(np.cos(np.radians(lo))), float(np.cos(np.radians(hi))))
+        fun = _stage_fun(prob, terms, z, assignment)
+        cb = None if callback is None else (lambda it, cost, _s=si: callback({"stage": _s, "iteration": it,
+                                                                              "cost": cost}))
+        res = levenberg_marquardt(fun, z[prob.free_idx], lower=prob.lower, upper=prob.upper, callback=cb,
+                                  settings=LMSettings(max_iter=per_stage, ftol=1e-10, xtol=1e-12, gtol=1e-12))
+        z = prob.full(z, res.x)
+        iters += res.iterations
+        changed = 0
+        if reassign and k > 1:
+            uvh_, tg = prob.split(z)
+            lens = metrics.lengths(positions(surface, uvh_)[0], frame.struts)
+            order = np.argsort(tg)
+            new = order[_nearest(lens, tg[order])]
+            changed = int(np.sum(new != assignment))
+            assignment = new
+        stages.append({"weight": w, "iterations": res.iterations, "cost": res.cost, "reason": res.reason,
+                       "reassigned": changed})
+        log.debug("rationalize stage w=%g: %d iterations, cost %.3e, %s; %d reassigned", w, res.iterations,
+                  res.cost, res.reason, changed)
+    terms = Terms(n, frame.struts, triples, k)
+    z, polish_steps = _polish(prob, terms, z, assignment, precision)
+    uvh, tg = prob.split(z)
+    x, _ = positions(surface, uvh)
+    info = {"iterations": iters, "polish_steps": polish_steps, "stages": stages}
+    return x, uvh[:, :2].copy(), tg.copy(), assignment, info
+
+
+def _compact(targets: np.ndarray, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop empty classes and sort targets ascending, renumbering the assignment."""
+    used = np.unique(assignment)
+    tg = targets[used]
+    order = np.argsort(tg, kind="stable")
+    remap = np.full(targets.size, -1, dtype=np.int64)
+    remap[used[order]] = np.arange(used.size)
+    return tg[order], remap[assignment]
+
+
+def _report(frame0: Frame, frame: Frame, surface, targets, assignment, tol, angles, extra) -> tuple[dict, ...]:
+    lens = metrics.strut_lengths(frame)
+    err = lens - targets[assignment]
+    aerr = np.abs(err)
+    _, _, dev = surface.closest_point(frame.nodes)
+    disp = frame.nodes - frame0.nodes
+    q = metrics.quality(frame, surface, angles)
+    within = aerr <= tol
+    worst = np.argsort(-aerr, kind="stable")[:10]
+    counts = np.bincount(assignment, minlength=targets.size)
+    rep = {
+        "k": int(targets.size),
+        "targets": [float(t) for t in targets],
+        "counts": [int(c) for c in counts],
+        "tol": float(tol),
+        "max_length_error": float(aerr.max()),
+        "mean_length_error": float(aerr.mean()),
+        "within_tol": float(within.mean()),
+        "struts_outside_tol": int((~within).sum()),
+        "worst_struts": [{"strut": int(s), "error": float(err[s])} for s in worst if not within[s]],
+        "variations": metrics.variations(lens, tol),
+        "deviation_mean": float(dev.mean()),
+        "deviation_max": float(dev.max()),
+        "displacement": metrics.displacement(frame.nodes, frame0.nodes),
+        "angle_min": q["angle_min"],
+        "angle_max": q["angle_max"],
+        "quality": q,
+        "envelope_ok": bool(q["ok"]),
+    }
+    rep.update(extra)
+    return rep, err, dev, disp
+
+
+def rationalize(
+    frame: Frame,
+    surface,
+    lengths: int | None = 3,
+    tol: float = 0.1,
+    boundary: str = "slide",
+    *,
+    method: str = "solve",
+    cluster: str = "kmeans",
+    targets=None,
+    fix_targets: bool = False,
+    angles: tuple[float, float] = metrics.DEFAULT_ANGLES,
+    max_iter: int | None = None,
+    callback: Callable[[dict], None] | None = None,
+    precision: float = 1e-4,
+    margin: float = 0.5,
+    reassign: bool = True,
+    weights: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0),
+) -> Rationalization:
+    """Bring every strut of ``frame`` to one of K standard lengths, keeping the nodes near ``surface``.
+
+    Parameters
+    ----------
+    frame : Frame, nodes on (or near) the surface
+    surface : NurbsSurface
+    lengths : int
+        K, the number of standard lengths (ignored with ``cluster="cover"`` or given ``targets``).
+    tol : float
+        Every strut must end within ``tol`` of its target (surface units; default 0.1 mm).
+    boundary : {"fixed", "slide", "free"}
+        Boundary nodes: unmoved; on their boundary iso-line (corners fixed); anywhere in the domain. The
+        ``thesis`` method fixes the seed's own boundary and ignores this.
+    method : {"solve", "thesis"}
+    cluster : {"kmeans", "sort", "range", "cover"}
+        How the initial targets are chosen (:func:`hexframe.cluster.cluster`).
+    targets : (K,) float, optional
+        Given stock lengths (instead of clustering); held fixed with ``fix_targets=True``.
+    fix_targets : bool
+        Hold the targets; otherwise the solver moves them with the nodes.
+    angles : (min, max) degrees, the node-angle envelope
+    max_iter : int, optional
+        ``solve``: Levenberg-Marquardt iterations over all stages (default 400); ``thesis``: sweeps
+        (default 20000).
+    callback : callable, optional
+        Called with a progress dict (stage, iteration, cost) after every iteration.
+    precision : float
+        ``solve``: the polish drives every ``|L - t|`` below ``precision`` (default 1e-4, surface units).
+    margin : float
+        ``solve``: the envelope is solved for ``[min + margin, max - margin]`` degrees.
+    reassign : bool
+        ``solve``: move struts to their nearest target between continuation stages.
+    weights : tuple of float
+        ``solve``: the length weights of the continuation stages (closeness has weight 1).
+
+    Returns
+    -------
+    Rationalization
+
+    Raises
+    ------
+    SettingsError
+        Unknown method, cluster or boundary mode; non-positive ``tol`` or K; bad targets or angles;
+        ``method="thesis"`` on a frame without the seed grid.
+    """
+    t_start = time.perf_counter()
+    t = _check_settings(frame, lengths, tol, boundary, method, cluster, targets, angles, precision)
+    lens0 = metrics.strut_lengths(frame)
+    clus = _initial_clustering(lens0, lengths, t, cluster, targets)
+    if method == "thesis":
+        from .release import release
+
+        if clus.k > 1 and targets is not None:
+            edges = np.concatenate([clus.targets, [np.inf]])
+        else:
+            edges = clus.edges
+        out = release(frame, clus.targets, edges, max_sweeps=20000 if max_iter is None else int(max_iter),
+                      callback=callback)
+        nodes = out["nodes"]
+        uv, _, _ = surface.closest_point(nodes)
+        new = frame.with_nodes(nodes, uv)
+        tg, assign = _compact(clus.targets, out["assignment"])
+        extra = {"method": "thesis", "cluster": clus.method, "boundary": "seed (pairs not released fixed)",
+                 "iterations": out["sweeps"], "solver_converged": out["converged"], "reason": out["reason"],
+                 "released_struts": int(out["released"].sum())}
+    else:
+        x, uv, tg_all, assign_all, info = _solve(
+            frame, surface, clus, tol=t, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
+            precision=precision, max_iter=400 if max_iter is None else int(max_iter), reassign=reassign,
+            weights=tuple(weights), callback=callback)
+        new = frame.with_nodes(x, uv)
+        tg, assign = _compact(tg_all, assign_all)
+        extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info}
+    report, err, dev, disp = _report(frame, new, surface, tg, assign, t, angles, extra)
+    met = report["struts_outside_tol"] == 0 and report["envelope_ok"]
+    if method == "thesis":
+        report["converged"] = bool(met and out["converged"])
+    else:
+        report["converged"] = bool(met)
+        if met:
+            report["reason"] = "every strut within tol and the envelope holds"
+        else:
+            why = []
+            if report["struts_outside_tol"]:
+                why.append(f"{report['struts_outside_tol']} strut(s) outside tol "
+                           f"(worst {report['max_length_error']:.4g})")
+            if not report["envelope_ok"]:
+                why.append("quality envelope violated")
+            report["reason"] = "; ".join(why)
+    report["seconds"] = time.perf_counter() - t_start
+    log.info("rationalize(%s): K=%d, max |L-t| %.3g, deviation max %.3g, %s", method, tg.size,
+             report["max_length_error"], report["deviation_max"], report["reason"])
+    return Rationalization(new, tg, assign, report, dev, disp, err)

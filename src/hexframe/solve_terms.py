@@ -1,0 +1,164 @@
+"""Residual blocks of the rationalisation solver, with analytic sparse Jacobians.
+
+Variables: per node ``(u, v, h)``, the node's foot point on the surface and its signed offset along the unit
+normal there, so the node sits at ``x = S(u, v) + h N(u, v)``; then the K targets. Ordering of the full vector
+``z``: ``[u_0, v_0, h_0, u_1, ..., h_{n-1}, t_0, ..., t_{K-1}]``. ``(u, v)`` is the node's foot point (the normal
+through it passes through the node) and ``|h|`` its deviation, as long as ``|h|`` stays below the surface's
+radius of curvature.
+
+Blocks (each returns ``r (k,)`` and the Jacobian's triplets ``rows, cols, vals`` over the full vector; see
+:func:`assemble`):
+
+* closeness ``w_s h_i``;
+* length ``w_L (|x_b - x_a| - t_{c(s)})``;
+* node angle ``w_a (c - clip(c, cos hi, cos lo))`` for the cosine ``c`` of each pair of struts at a 3-strut node,
+  zero inside the envelope ``[lo, hi]`` degrees (a hinge).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .metrics import node_struts
+
+__all__ = ["Terms", "positions", "closeness", "length", "angle", "angle_triples", "assemble"]
+
+
+def positions(surface, uvh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Node positions and their derivatives.
+
+    Parameters
+    ----------
+    surface : NurbsSurface
+    uvh : (n, 3) float, foot parameters and normal offset (surface units)
+
+    Returns
+    -------
+    x : (n, 3) float, ``S + h N``
+    dx : (n, 3, 3) float, ``dx[:, :, 0] = dx/du``, ``[..., 1] = dx/dv``, ``[..., 2] = dx/dh = N``
+    """
+    u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
+    s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
+    nn = np.cross(su, sv)
+    ln = np.linalg.norm(nn, axis=1)[:, None]
+    nrm = nn / ln
+    n_u = np.cross(suu, sv) + np.cross(su, suv)
+    n_v = np.cross(suv, sv) + np.cross(su, svv)
+    nu = (n_u - nrm * np.einsum("ij,ij->i", nrm, n_u)[:, None]) / ln
+    nv = (n_v - nrm * np.einsum("ij,ij->i", nrm, n_v)[:, None]) / ln
+    hh = h[:, None]
+    x = s + hh * nrm
+    dx = np.stack([su + hh * nu, sv + hh * nv, nrm], axis=2)
+    return x, dx
+
+
+def angle_triples(n: int, struts: np.ndarray) -> np.ndarray:
+    """(a, 3) int64 rows ``(i, j, k)``: node ``i`` and the far ends of two of its struts, for 3-strut nodes."""
+    inc = node_struts(n, struts, 3)
+    degree = np.bincount(struts.ravel(), minlength=n)
+    idx = np.flatnonzero(degree == 3)
+    s = inc[idx]
+    a, b = struts[s, 0], struts[s, 1]
+    other = np.where(a == idx[:, None], b, a)
+    rows = [np.column_stack([idx, other[:, i], other[:, j]]) for i, j in ((0, 1), (1, 2), (0, 2))]
+    return np.vstack(rows).astype(np.int64) if idx.size else np.zeros((0, 3), dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Everything fixed during a solve: topology, weights, envelope.
+
+    struts : (m, 2) int64; triples : (a, 3) int64 from :func:`angle_triples`; k : number of targets;
+    w_close, w_length, w_angle : weights; cos_lo, cos_hi : cosines of the envelope's min and max angle.
+    """
+
+    n: int
+    struts: np.ndarray
+    triples: np.ndarray
+    k: int
+    w_close: float = 1.0
+    w_length: float = 1.0
+    w_angle: float = 1.0
+    cos_lo: float = 0.5
+    cos_hi: float = -0.966
+
+
+def _node_cols(nodes: np.ndarray) -> np.ndarray:
+    """(k, 3) column indices of (u, v, h) of ``nodes`` (k,)."""
+    return 3 * nodes[:, None] + np.arange(3)[None, :]
+
+
+def closeness(t: Terms, uvh: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``w_s h`` for every node: (n,) and its Jacobian."""
+    n = t.n
+    r = t.w_close * uvh[:, 2]
+    return r, np.arange(n), 3 * np.arange(n) + 2, np.full(n, t.w_close)
+
+
+def length(t: Terms, x: np.ndarray, dx: np.ndarray, targets: np.ndarray, assignment: np.ndarray
+           ) -> tuple[np.ndarray, ...]:
+    """``w_L (L_s - t_{c(s)})`` for every strut: (m,) and its Jacobian."""
+    a, b = t.struts[:, 0], t.struts[:, 1]
+    d = x[b] - x[a]
+    ln = np.linalg.norm(d, axis=1)
+    e = d / np.maximum(ln, 1e-300)[:, None]
+    w = t.w_length
+    r = w * (ln - targets[assignment])
+    ga = -w * np.einsum("si,sij->sj", e, dx[a])  # (m, 3) d r / d(u, v, h)_a
+    gb = w * np.einsum("si,sij->sj", e, dx[b])
+    m = a.size
+    rows = np.repeat(np.arange(m), 7)
+    cols = np.column_stack([_node_cols(a), _node_cols(b), 3 * t.n + assignment])
+    vals = np.column_stack([ga, gb, np.full(m, -w)])
+    return r, rows, cols.ravel(), vals.ravel()
+
+
+def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Hinge on the cosine of each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
+    i, j, k = t.triples[:, 0], t.triples[:, 1], t.triples[:, 2]
+    d1, d2 = x[j] - x[i], x[k] - x[i]
+    l1 = np.linalg.norm(d1, axis=1)
+    l2 = np.linalg.norm(d2, axis=1)
+    u1, u2 = d1 / l1[:, None], d2 / l2[:, None]
+    c = np.einsum("ij,ij->i", u1, u2)
+    viol = c - np.clip(c, t.cos_hi, t.cos_lo)
+    active = (viol != 0.0).astype(np.float64) * t.w_angle
+    r = t.w_angle * viol
+    g1 = (u2 - c[:, None] * u1) / l1[:, None] * active[:, None]  # d c / d x_j
+    g2 = (u1 - c[:, None] * u2) / l2[:, None] * active[:, None]  # d c / d x_k
+    gi = -(g1 + g2)
+    vi = np.einsum("si,sij->sj", gi, dx[i])
+    vj = np.einsum("si,sij->sj", g1, dx[j])
+    vk = np.einsum("si,sij->sj", g2, dx[k])
+    a = i.size
+    rows = np.repeat(np.arange(a), 9)
+    cols = np.column_stack([_node_cols(i), _node_cols(j), _node_cols(k)])
+    vals = np.column_stack([vi, vj, vk])
+    return r, rows, cols.ravel(), vals.ravel()
+
+
+def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarray | None = None
+             ) -> tuple[np.ndarray, sp.csr_matrix]:
+    """Stack blocks ``(r, rows, cols, vals)`` into ``r`` and a CSR Jacobian.
+
+    ``colmap`` (ncols_full,) int64 maps full columns to the free variables' columns (-1: held, dropped);
+    ``ncols`` is the number of columns after mapping.
+    """
+    rs, rr, cc, vv = [], [], [], []
+    off = 0
+    for r, rows, cols, vals in blocks:
+        rs.append(r)
+        rr.append(rows + off)
+        cc.append(cols)
+        vv.append(vals)
+        off += r.size
+    rows, cols, vals = np.concatenate(rr), np.concatenate(cc), np.concatenate(vv)
+    if colmap is not None:
+        cols = colmap[cols]
+        keep = cols >= 0
+        rows, cols, vals = rows[keep], cols[keep], vals[keep]
+    jac = sp.csr_matrix((vals, (rows, cols)), shape=(off, ncols))
+    return np.concatenate(rs), jac
