@@ -35,6 +35,8 @@ class LMSettings:
     gtol : stop when the largest projected gradient component is below this
     cost_target : stop as soon as the cost is at or below this (e.g. every residual within its tolerance)
     lam0 : initial damping relative to the largest diagonal entry of J^T J
+    dense_tail : the last ``dense_tail`` variables couple to many residuals (e.g. shared target lengths); they
+        are eliminated by a Schur complement so that the sparse factorisation sees only the sparse block
     """
 
     max_iter: int = 100
@@ -43,6 +45,7 @@ class LMSettings:
     gtol: float = 1e-12
     cost_target: float = 0.0
     lam0: float = 1e-4
+    dense_tail: int = 0
 
 
 @dataclass(frozen=True)
@@ -80,15 +83,35 @@ def check_jacobian(fun: ResidualFn, x: np.ndarray, h: float = 1e-6, columns: np.
     return worst
 
 
-def _solve_damped(jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, lam: float, diag: np.ndarray) -> np.ndarray:
-    """Step for the free variables: (J_f^T J_f + lam D_f) dx_f = -J_f^T r; zero elsewhere."""
+def _solve_damped(jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, lam: float, diag: np.ndarray,
+                  dense_tail: int = 0) -> np.ndarray:
+    """Step for the free variables: (J_f^T J_f + lam D_f) dx_f = -J_f^T r; zero elsewhere.
+
+    With ``dense_tail`` > 0, the free variables among the last ``dense_tail`` columns are eliminated by a Schur
+    complement (the sparse block is factorised alone; the small dense block is solved densely).
+    """
+    n = jac.shape[1]
     jf = jac[:, free]
-    a = (jf.T @ jf).tocsc()
     d = diag[free]
-    a = a + sp.diags(lam * d + 1e-15 * (1.0 + d.max(initial=0.0)), format="csc")
-    g = jf.T @ r
-    dx = np.zeros(jac.shape[1])
-    dx[free] = splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(-g)
+    eps = 1e-15 * (1.0 + d.max(initial=0.0))
+    a = (jf.T @ jf).tocsc() + sp.diags(lam * d + eps, format="csc")
+    g = -(jf.T @ r)
+    dx = np.zeros(n)
+    nt = int(np.sum(free >= n - dense_tail)) if dense_tail else 0
+    if nt == 0:
+        dx[free] = splu(a, permc_spec="COLAMD").solve(g)
+        return dx
+    ns = free.size - nt  # free is ascending: the tail variables come last
+    a = a.tocsr()
+    a11 = a[:ns, :ns].tocsc()
+    a12 = a[:ns, ns:].toarray()
+    a22 = a[ns:, ns:].toarray()
+    lu = splu(a11, permc_spec="COLAMD")
+    y = lu.solve(np.column_stack([g[:ns], a12]))
+    schur = a22 - a12.T @ y[:, 1:]
+    x2 = np.linalg.solve(schur, g[ns:] - a12.T @ y[:, 0])
+    dx[free[:ns]] = y[:, 0] - y[:, 1:] @ x2
+    dx[free[ns:]] = x2
     return dx
 
 
@@ -146,7 +169,7 @@ def levenberg_marquardt(
             lam = cfg.lam0
         accepted = False
         for _ in range(30):
-            dx = _solve_damped(jac, r, free, lam, diag)
+            dx = _solve_damped(jac, r, free, lam, diag, cfg.dense_tail)
             x_new = np.clip(x + dx, lo, hi)
             step = x_new - x
             r_new, jac_new = fun(x_new)

@@ -155,10 +155,20 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.where(left, i - 1, i).astype(np.int64)
 
 
+DEFAULT_SCHEDULE = (
+    # (length weight, angle weight, on surface, share of max_iter)
+    (0.01, 50.0, True, 0.2),
+    (1.0, 50.0, True, 0.2),
+    (1.0, 50.0, False, 0.2),
+    (10.0, 50.0, False, 0.2),
+    (100.0, 500.0, False, 0.2),
+)
+
+
 class _Problem:
     """The free variables of a solve and the map between them and the full vector ``[uvh (3n), targets (K)]``."""
 
-    def __init__(self, frame: Frame, surface, k: int, boundary: str, fix_targets: bool):
+    def __init__(self, frame: Frame, surface, k: int, boundary: str, fix_targets: bool, on_surface: bool):
         n = frame.n_nodes
         self.n, self.k, self.surface = n, k, surface
         free = np.ones((n, 3), dtype=bool)
@@ -169,6 +179,8 @@ class _Problem:
             roles = slide_roles(frame)
             free[b, :2] = roles[b]
             free[b, 2] = False
+        if on_surface:
+            free[:, 2] = False
         self.node_free = free
         mask = np.concatenate([free.ravel(), np.full(k, not fix_targets)])
         self.free_idx = np.flatnonzero(mask)
@@ -190,84 +202,97 @@ class _Problem:
         return z[: 3 * self.n].reshape(self.n, 3), z[3 * self.n:]
 
 
-def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndarray):
+def _assign(x: np.ndarray, struts: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Each strut's nearest target, (m,) int64."""
+    order = np.argsort(targets, kind="stable")
+    return order[_nearest(metrics.lengths(x, struts), targets[order])]
+
+
+def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndarray | None):
+    """Residuals and Jacobian over the free variables; ``assignment=None``: nearest target, re-chosen per call."""
     def fun(zr: np.ndarray):
         uvh, tg = prob.split(prob.full(z0, zr))
         x, dx = positions(prob.surface, uvh)
-        blocks = [closeness(terms, uvh), length(terms, x, dx, tg, assignment)]
-        if terms.triples.shape[0]:
+        a = _assign(x, terms.struts, tg) if assignment is None else assignment
+        blocks = [closeness(terms, uvh), length(terms, x, dx, tg, a)]
+        if terms.triples.shape[0] and terms.w_angle > 0:
             blocks.append(angle(terms, x, dx))
         return assemble(blocks, prob.free_idx.size, prob.colmap)
     return fun
 
 
-def _polish(prob: _Problem, terms: Terms, z: np.ndarray, assignment: np.ndarray, precision: float,
+def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.ndarray, precision: float,
             max_steps: int = 30) -> tuple[np.ndarray, int]:
-    """Gauss-Newton on the length equations alone: minimum-norm steps (Marquardt metric) until max error is tiny."""
-    t1 = Terms(terms.n, terms.struts, terms.triples, terms.k, 1.0, 1.0, 0.0)
+    """Gauss-Newton on the length equations alone, targets held: minimum-norm steps (Marquardt metric)."""
+    t1 = Terms(prob.n, struts, np.zeros((0, 3), dtype=np.int64), prob.k)
     steps = 0
     for steps in range(1, max_steps + 1):
         uvh, tg = prob.split(z)
         x, dx = positions(prob.surface, uvh)
         r, rows, cols, vals = length(t1, x, dx, tg, assignment)
-        if np.max(np.abs(r)) <= 1e-3 * precision:
+        if np.max(np.abs(r)) <= 1e-2 * precision:
             return z, steps - 1
         zr = z[prob.free_idx]
         movable = ~((zr <= prob.lower) | (zr >= prob.upper))
         cmap = prob.colmap.copy()
         cmap[prob.free_idx[~movable]] = -1
+        cmap[3 * prob.n:] = -1  # targets held: the equations' Jacobian stays as sparse as the strut graph
         _, jac = assemble([(r, rows, cols, vals)], prob.free_idx.size, cmap)
         colsq = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()
         dinv = np.where(colsq > 0, 1.0 / np.maximum(colsq, 1e-300), 0.0)
         a = (jac @ sp.diags(dinv) @ jac.T).tocsc()
         a = a + sp.identity(a.shape[0], format="csc") * (1e-12 * max(a.diagonal().max(initial=0.0), 1e-300))
-        y = splu(a, permc_spec="MMD_AT_PLUS_A").solve(-r)
+        y = splu(a, permc_spec="COLAMD").solve(-r)
         dz = dinv * (jac.T @ y)
-        z = z.copy()
-        z[prob.free_idx] = np.clip(zr + dz, prob.lower, prob.upper)
+        worst = np.max(np.abs(r))
+        step = 1.0
+        for _ in range(12):  # backtrack: accept the first step that lowers the worst length error
+            trial = z.copy()
+            trial[prob.free_idx] = np.clip(zr + step * dz, prob.lower, prob.upper)
+            ut, tt = prob.split(trial)
+            rt = metrics.lengths(positions(prob.surface, ut)[0], struts) - tt[assignment]
+            if np.max(np.abs(rt)) < worst:
+                break
+            step *= 0.5
+        else:
+            return z, steps  # no progress possible from here
+        z = trial
     return z, steps
 
 
-def _solve(frame: Frame, surface, clus: Clustering, *, tol: float, boundary: str, fix_targets: bool,
+def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_targets: bool,
            angles: tuple[float, float], margin: float, precision: float, max_iter: int, reassign: bool,
-           weights: tuple[float, ...], callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-    """Run the continuation + polish; returns x (n,3), uv (n,2), targets, assignment and solver figures."""
+           schedule, callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Run the continuation stages and the polish; returns x (n,3), uv (n,2), targets, assignment, figures."""
     n, k = frame.n_nodes, clus.k
-    prob = _Problem(frame, surface, k, boundary, fix_targets)
     uvh = np.column_stack([frame.uv, np.zeros(n)])
     x0, dx0 = positions(surface, uvh)
     uvh[:, 2] = np.einsum("ij,ij->i", frame.nodes - x0, dx0[:, :, 2])  # offset of an off-surface start
     z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
     assignment = clus.assignment.copy()
-    lmean = float(metrics.strut_lengths(frame).mean())
-    lo, hi = angles[0] + margin, angles[1] - margin
+    lo, hi = np.radians(angles[0] + margin), np.radians(angles[1] - margin)
     triples = angle_triples(n, frame.struts)
     iters, stages = 0, []
-    per_stage = max(1, max_iter // len(weights))
-    for si, w in enumerate(weights):
-        terms = Terms(n, frame.struts, triples, k, 1.0, w, 10.0 * lmean * max(w, 1.0),
-                      float(np.cos(np.radians(lo))), float(np.cos(np.radians(hi))))
-        fun = _stage_fun(prob, terms, z, assignment)
-        cb = None if callback is None else (lambda it, cost, _s=si: callback({"stage": _s, "iteration": it,
-                                                                              "cost": cost}))
+    for si, (w_len, w_ang, on_surface, share) in enumerate(schedule):
+        prob = _Problem(frame, surface, k, boundary, fix_targets, bool(on_surface))
+        terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi))
+        fun = _stage_fun(prob, terms, z, None if reassign else assignment)
+        cb = None if callback is None else (
+            lambda it, cost, _s=si: callback({"stage": _s, "iteration": it, "cost": cost}))
+        settings = LMSettings(max_iter=max(1, int(round(share * max_iter))), ftol=1e-10, xtol=1e-12, gtol=1e-12,
+                              lam0=1e-7, dense_tail=0 if fix_targets else k)
         res = levenberg_marquardt(fun, z[prob.free_idx], lower=prob.lower, upper=prob.upper, callback=cb,
-                                  settings=LMSettings(max_iter=per_stage, ftol=1e-10, xtol=1e-12, gtol=1e-12))
+                                  settings=settings)
         z = prob.full(z, res.x)
         iters += res.iterations
-        changed = 0
-        if reassign and k > 1:
-            uvh_, tg = prob.split(z)
-            lens = metrics.lengths(positions(surface, uvh_)[0], frame.struts)
-            order = np.argsort(tg)
-            new = order[_nearest(lens, tg[order])]
-            changed = int(np.sum(new != assignment))
-            assignment = new
-        stages.append({"weight": w, "iterations": res.iterations, "cost": res.cost, "reason": res.reason,
-                       "reassigned": changed})
-        log.debug("rationalize stage w=%g: %d iterations, cost %.3e, %s; %d reassigned", w, res.iterations,
-                  res.cost, res.reason, changed)
-    terms = Terms(n, frame.struts, triples, k)
-    z, polish_steps = _polish(prob, terms, z, assignment, precision)
+        stages.append({"length_weight": float(w_len), "angle_weight": float(w_ang), "on_surface": bool(on_surface),
+                       "iterations": res.iterations, "cost": res.cost, "reason": res.reason})
+        log.debug("rationalize stage %d: %d iterations, cost %.3e, %s", si, res.iterations, res.cost, res.reason)
+    prob = _Problem(frame, surface, k, boundary, fix_targets, False)
+    uvh, tg = prob.split(z)
+    if reassign:
+        assignment = _assign(positions(surface, uvh)[0], frame.struts, tg)
+    z, polish_steps = _polish(prob, z, frame.struts, assignment, precision)
     uvh, tg = prob.split(z)
     x, _ = positions(surface, uvh)
     info = {"iterations": iters, "polish_steps": polish_steps, "stages": stages}
@@ -334,7 +359,7 @@ def rationalize(
     precision: float = 1e-4,
     margin: float = 0.5,
     reassign: bool = True,
-    weights: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0),
+    schedule=None,
 ) -> Rationalization:
     """Bring every strut of ``frame`` to one of K standard lengths, keeping the nodes near ``surface``.
 
@@ -358,7 +383,7 @@ def rationalize(
         Hold the targets; otherwise the solver moves them with the nodes.
     angles : (min, max) degrees, the node-angle envelope
     max_iter : int, optional
-        ``solve``: Levenberg-Marquardt iterations over all stages (default 400); ``thesis``: sweeps
+        ``solve``: Levenberg-Marquardt iterations over all stages (default 250); ``thesis``: sweeps
         (default 20000).
     callback : callable, optional
         Called with a progress dict (stage, iteration, cost) after every iteration.
@@ -367,9 +392,10 @@ def rationalize(
     margin : float
         ``solve``: the envelope is solved for ``[min + margin, max - margin]`` degrees.
     reassign : bool
-        ``solve``: move struts to their nearest target between continuation stages.
-    weights : tuple of float
-        ``solve``: the length weights of the continuation stages (closeness has weight 1).
+        ``solve``: every strut takes its nearest target at every evaluation (otherwise the initial clustering's
+        assignment is kept).
+    schedule : sequence of (length weight, angle weight, on_surface, share of max_iter), optional
+        ``solve``: the continuation stages (default ``DEFAULT_SCHEDULE``); closeness has weight 1.
 
     Returns
     -------
@@ -403,9 +429,9 @@ def rationalize(
                  "released_struts": int(out["released"].sum())}
     else:
         x, uv, tg_all, assign_all, info = _solve(
-            frame, surface, clus, tol=t, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
-            precision=precision, max_iter=400 if max_iter is None else int(max_iter), reassign=reassign,
-            weights=tuple(weights), callback=callback)
+            frame, surface, clus, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
+            precision=precision, max_iter=250 if max_iter is None else int(max_iter), reassign=reassign,
+            schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule), callback=callback)
         new = frame.with_nodes(x, uv)
         tg, assign = _compact(tg_all, assign_all)
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info}

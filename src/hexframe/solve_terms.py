@@ -11,8 +11,8 @@ Blocks (each returns ``r (k,)`` and the Jacobian's triplets ``rows, cols, vals``
 
 * closeness ``w_s h_i``;
 * length ``w_L (|x_b - x_a| - t_{c(s)})``;
-* node angle ``w_a (c - clip(c, cos hi, cos lo))`` for the cosine ``c`` of each pair of struts at a 3-strut node,
-  zero inside the envelope ``[lo, hi]`` degrees (a hinge).
+* node angle ``w_a (theta - clip(theta, lo, hi))`` for the angle ``theta`` (radians) between each pair of struts
+  at a 3-strut node, zero inside the envelope ``[lo, hi]`` (a hinge).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class Terms:
     """Everything fixed during a solve: topology, weights, envelope.
 
     struts : (m, 2) int64; triples : (a, 3) int64 from :func:`angle_triples`; k : number of targets;
-    w_close, w_length, w_angle : weights; cos_lo, cos_hi : cosines of the envelope's min and max angle.
+    w_close, w_length, w_angle : weights; angle_lo, angle_hi : the envelope's min and max angle (radians).
     """
 
     n: int
@@ -82,8 +82,8 @@ class Terms:
     w_close: float = 1.0
     w_length: float = 1.0
     w_angle: float = 1.0
-    cos_lo: float = 0.5
-    cos_hi: float = -0.966
+    angle_lo: float = np.pi / 3
+    angle_hi: float = np.radians(165.0)
 
 
 def _node_cols(nodes: np.ndarray) -> np.ndarray:
@@ -117,18 +117,21 @@ def length(t: Terms, x: np.ndarray, dx: np.ndarray, targets: np.ndarray, assignm
 
 
 def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Hinge on the cosine of each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
+    """Hinge on each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
     i, j, k = t.triples[:, 0], t.triples[:, 1], t.triples[:, 2]
     d1, d2 = x[j] - x[i], x[k] - x[i]
     l1 = np.linalg.norm(d1, axis=1)
     l2 = np.linalg.norm(d2, axis=1)
     u1, u2 = d1 / l1[:, None], d2 / l2[:, None]
-    c = np.einsum("ij,ij->i", u1, u2)
-    viol = c - np.clip(c, t.cos_hi, t.cos_lo)
-    active = (viol != 0.0).astype(np.float64) * t.w_angle
+    c = np.clip(np.einsum("ij,ij->i", u1, u2), -1.0, 1.0)
+    theta = np.arccos(c)
+    viol = theta - np.clip(theta, t.angle_lo, t.angle_hi)
+    active = viol != 0.0
+    # d theta / d c = -1 / sin(theta), bounded away from the straight and folded angles
+    scale = np.where(active, -t.w_angle / np.maximum(np.sqrt(1.0 - c * c), 1e-3), 0.0)
     r = t.w_angle * viol
-    g1 = (u2 - c[:, None] * u1) / l1[:, None] * active[:, None]  # d c / d x_j
-    g2 = (u1 - c[:, None] * u2) / l2[:, None] * active[:, None]  # d c / d x_k
+    g1 = (u2 - c[:, None] * u1) / l1[:, None] * scale[:, None]  # d r / d x_j
+    g2 = (u1 - c[:, None] * u2) / l2[:, None] * scale[:, None]  # d r / d x_k
     gi = -(g1 + g2)
     vi = np.einsum("si,sij->sj", gi, dx[i])
     vj = np.einsum("si,sij->sj", g1, dx[j])
