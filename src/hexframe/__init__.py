@@ -10,6 +10,7 @@
 import logging
 
 from . import metrics
+from .cluster import Clustering, cluster
 from .errors import (
     DomainError,
     FrameError,
@@ -20,6 +21,7 @@ from .errors import (
     SurfaceFormatError,
 )
 from .frame import Frame, load_frame, save_frame
+from .solve import Rationalization, rationalize
 from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
 from .tessellate import tessellate
 
@@ -45,4 +47,8 @@ __all__ = [
     "load_surface",
     "save_surface",
     "tessellate",
+    "cluster",
+    "Clustering",
+    "rationalize",
+    "Rationalization",
 ]

@@ -140,7 +140,7 @@ def kmeans_1d(values: np.ndarray, k: int) -> tuple[np.ndarray, float]:
     for c in range(k - 1, 0, -1):
         starts[c] = back[c, end]
         end = starts[c] - 1
-    return starts, float(prev[m - 1] if k > 1 else prev[m - 1])
+    return starts, float(prev[m - 1])
 
 
 def _check_k(k, m: int) -> int:

@@ -161,7 +161,7 @@ DEFAULT_SCHEDULE = (
     (1.0, 50.0, True, 0.2),
     (1.0, 50.0, False, 0.2),
     (10.0, 50.0, False, 0.2),
-    (100.0, 500.0, False, 0.2),
+    (10.0, 500.0, False, 0.2),
 )
 
 
@@ -276,7 +276,11 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_target
     for si, (w_len, w_ang, on_surface, share) in enumerate(schedule):
         prob = _Problem(frame, surface, k, boundary, fix_targets, bool(on_surface))
         terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi))
-        fun = _stage_fun(prob, terms, z, None if reassign else assignment)
+        if reassign and w_len > 1.0:  # stiff stages: freeze the assignment (nearest target now) to stay smooth
+            uvh_, tg_ = prob.split(z)
+            assignment = _assign(positions(surface, uvh_)[0], frame.struts, tg_)
+        dynamic = reassign and w_len <= 1.0
+        fun = _stage_fun(prob, terms, z, None if dynamic else assignment)
         cb = None if callback is None else (
             lambda it, cost, _s=si: callback({"stage": _s, "iteration": it, "cost": cost}))
         settings = LMSettings(max_iter=max(1, int(round(share * max_iter))), ftol=1e-10, xtol=1e-12, gtol=1e-12,
@@ -290,7 +294,7 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_target
         log.debug("rationalize stage %d: %d iterations, cost %.3e, %s", si, res.iterations, res.cost, res.reason)
     prob = _Problem(frame, surface, k, boundary, fix_targets, False)
     uvh, tg = prob.split(z)
-    if reassign:
+    if reassign and schedule[-1][0] <= 1.0:
         assignment = _assign(positions(surface, uvh)[0], frame.struts, tg)
     z, polish_steps = _polish(prob, z, frame.struts, assignment, precision)
     uvh, tg = prob.split(z)
@@ -357,7 +361,7 @@ def rationalize(
     max_iter: int | None = None,
     callback: Callable[[dict], None] | None = None,
     precision: float = 1e-4,
-    margin: float = 0.5,
+    margin: float = 1.0,
     reassign: bool = True,
     schedule=None,
 ) -> Rationalization:
@@ -392,8 +396,9 @@ def rationalize(
     margin : float
         ``solve``: the envelope is solved for ``[min + margin, max - margin]`` degrees.
     reassign : bool
-        ``solve``: every strut takes its nearest target at every evaluation (otherwise the initial clustering's
-        assignment is kept).
+        ``solve``: in the soft stages (length weight <= 1) every strut takes its nearest target at every
+        evaluation; each stiffer stage starts from the nearest targets and holds them (otherwise the initial
+        clustering's assignment is kept throughout).
     schedule : sequence of (length weight, angle weight, on_surface, share of max_iter), optional
         ``solve``: the continuation stages (default ``DEFAULT_SCHEDULE``); closeness has weight 1.
 
@@ -414,11 +419,13 @@ def rationalize(
     if method == "thesis":
         from .release import release
 
-        if clus.k > 1 and targets is not None:
-            edges = np.concatenate([clus.targets, [np.inf]])
+        if targets is not None:
+            mids = 0.5 * (clus.targets[1:] + clus.targets[:-1])
+            edges = np.concatenate([[-np.inf], mids, [np.inf]])
         else:
             edges = clus.edges
-        out = release(frame, clus.targets, edges, max_sweeps=20000 if max_iter is None else int(max_iter),
+
+        out = release(frame, surface, clus.targets, edges, max_sweeps=20000 if max_iter is None else int(max_iter),
                       callback=callback)
         nodes = out["nodes"]
         uv, _, _ = surface.closest_point(nodes)

@@ -1,0 +1,271 @@
+import json
+
+import numpy as np
+import pytest
+
+import hexframe as hf
+from hexframe import solve_terms as st
+from hexframe.optim import check_jacobian
+from hexframe.release import release
+from hexframe.solve import slide_roles
+from hexframe.surface import examples
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return hf.load_surface("thesis")
+
+
+@pytest.fixture(scope="module")
+def seed_frame(thesis):
+    return hf.tessellate(thesis, layout="thesis", num=50)
+
+
+# --- Jacobians -----------------------------------------------------------------------------------------------
+
+def test_jacobians_match_finite_differences(thesis):
+    f = hf.tessellate(thesis, cells=(3, 3))
+    n, m = f.n_nodes, f.n_struts
+    rng = np.random.default_rng(1)
+    uv = 0.5 + 0.9 * (f.uv - 0.5) + rng.normal(0, 1e-3, (n, 2))
+    uvh = np.column_stack([uv, rng.normal(0, 5, n)])
+    tg = np.array([100.0, 200.0])
+    assign = rng.integers(0, 2, m)
+    # angle window chosen so that some angles are active on both sides
+    terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 2, 1.3, 2.0, 50.0, 1.4, 1.9)
+
+    def fun(z):
+        u, t = z[: 3 * n].reshape(n, 3), z[3 * n:]
+        x, dx = st.positions(thesis, u)
+        return st.assemble([st.closeness(terms, u), st.length(terms, x, dx, t, assign), st.angle(terms, x, dx)],
+                           3 * n + 2)
+
+    z = np.concatenate([uvh.ravel(), tg])
+    r, jac = fun(z)
+    active = np.count_nonzero(r[n + m:])
+    assert 0 < active < r.size - n - m
+    scale = np.abs(jac.toarray()).max()
+    assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * scale
+
+
+def test_positions_offset_along_normal(thesis):
+    uvh = np.array([[0.4, 0.6, 3.0], [0.5, 0.5, -2.0]])
+    x, dx = st.positions(thesis, uvh)
+    uv, _, dist = thesis.closest_point(x)
+    np.testing.assert_allclose(uv, uvh[:, :2], atol=1e-7)
+    np.testing.assert_allclose(dist, [3.0, 2.0], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(dx[:, :, 2], axis=1), 1.0, atol=1e-12)
+
+
+# --- tiny frames with known answers ------------------------------------------------------------------------
+
+def test_single_hexagon_pulled_to_one_length():
+    srf = examples.plane((100.0, 60.0))
+    f = hf.tessellate(srf, cells=(1, 1))
+    assert f.n_cells == 1 and f.n_struts == 6
+    rat = hf.rationalize(f, srf, lengths=1, tol=0.1, boundary="free")
+    lens = hf.metrics.strut_lengths(rat.frame)
+    assert rat.converged
+    assert rat.targets.shape == (1,)
+    np.testing.assert_allclose(lens, rat.targets[0], atol=1e-3)
+    np.testing.assert_allclose(rat.deviation, 0.0, atol=1e-6)  # a plane: the hexagon stays in it
+    assert np.ptp(hf.metrics.strut_lengths(f)) > 5.0  # it really was pulled
+
+
+def test_flat_grid_stays_flat():
+    srf = examples.plane((1000.0, 800.0))
+    f = hf.tessellate(srf, cells=(4, 4))
+    rat = hf.rationalize(f, srf, lengths=2, tol=0.1, boundary="slide")
+    assert rat.converged, rat.report["reason"]
+    np.testing.assert_allclose(rat.frame.nodes[:, 2], 0.0, atol=1e-6)
+    assert rat.report["max_length_error"] <= 1e-3
+    assert rat.targets.size <= 2
+
+
+# --- invariants ----------------------------------------------------------------------------------------------
+
+def test_invariants_fixed_boundary(thesis):
+    f = hf.tessellate(thesis, cells=(5, 6))
+    nodes_before = f.nodes.copy()
+    rat = hf.rationalize(f, thesis, lengths=4, tol=0.1, boundary="fixed")
+    np.testing.assert_array_equal(f.nodes, nodes_before)  # input untouched
+    np.testing.assert_array_equal(rat.frame.nodes[f.boundary], f.nodes[f.boundary])  # fixed nodes unmoved
+    assert rat.targets.size <= 4
+    assert rat.assignment.shape == (f.n_struts,) and rat.assignment.dtype == np.int64
+    assert rat.deviation.shape == (f.n_nodes,) and rat.displacement.shape == (f.n_nodes, 3)
+    err = np.abs(hf.metrics.strut_lengths(rat.frame) - rat.targets[rat.assignment])
+    if rat.converged:
+        assert err.max() <= 0.1
+        assert hf.metrics.quality(rat.frame, thesis)["ok"]
+    else:  # failure must be reported, with the offending struts
+        assert rat.report["struts_outside_tol"] > 0 or not rat.report["envelope_ok"]
+    json.dumps(rat.report)
+
+
+def test_slide_keeps_boundary_on_its_iso_lines(thesis):
+    f = hf.tessellate(thesis, cells=(4, 4))
+    rat = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide")
+    roles = slide_roles(f)
+    b = f.boundary
+    held_u = b & ~roles[:, 0]
+    held_v = b & ~roles[:, 1]
+    np.testing.assert_allclose(rat.frame.uv[held_u, 0], f.uv[held_u, 0], atol=1e-9)
+    np.testing.assert_allclose(rat.frame.uv[held_v, 1], f.uv[held_v, 1], atol=1e-9)
+    np.testing.assert_allclose(rat.deviation[b], 0.0, atol=1e-6)
+
+
+def test_given_fixed_targets_are_kept(thesis):
+    f = hf.tessellate(thesis, cells=(4, 4))
+    lens = hf.metrics.strut_lengths(f)
+    stock = np.round(np.quantile(lens, [0.25, 0.75]), 0)
+    rat = hf.rationalize(f, thesis, targets=stock, fix_targets=True, tol=0.1, boundary="free")
+    assert set(np.round(rat.targets, 9)).issubset(set(np.round(stock, 9)))
+    if rat.converged:
+        assert rat.report["max_length_error"] <= 0.1
+
+
+# --- the quality bar on the seed's case -------------------------------------------------------------------
+
+def test_thesis_k3_slide_quality_bar(thesis, seed_frame):
+    rat = hf.rationalize(seed_frame, thesis, lengths=3, tol=0.1, boundary="slide")
+    rep = rat.report
+    assert rat.converged, rep["reason"]
+    assert rat.targets.size == 3
+    assert rep["max_length_error"] <= 0.1
+    assert rep["max_length_error"] <= 1e-3  # far tighter than tol: variations at tol equal K
+    assert rep["variations"] == 3
+    assert rep["deviation_max"] <= 1.0
+    assert 60.0 <= rep["angle_min"] and rep["angle_max"] <= 165.0
+    q = rep["quality"]
+    assert q["inverted_cells"] == 0 and q["self_intersecting_cells"] == 0 and q["outside_domain"] == 0
+
+
+@pytest.mark.xfail(strict=True, reason="K=1 free: the solver reaches all lengths exact and the envelope nearly, "
+                                       "but the deviation stays ~10 mm (local minimum); see docs/rationalize.md")
+def test_thesis_k1_free_quality_bar(thesis, seed_frame):
+    rat = hf.rationalize(seed_frame, thesis, lengths=1, tol=0.1, boundary="free")
+    rep = rat.report
+    assert rat.converged, rep["reason"]
+    assert rep["deviation_max"] <= 2.0
+
+
+# --- the seed's release against a line-by-line transcription of Appendix III ------------------------------
+
+class _Node:
+    def __init__(self, pos):
+        self.pos = np.array(pos, dtype=float)
+        self.n_dir = np.zeros(3)
+
+    def move(self):
+        self.pos = self.pos + self.n_dir
+        self.n_dir = np.zeros(3)
+
+
+class _Spring:
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+        self.len = float(np.linalg.norm(a.pos - b.pos))
+
+    def change_length(self, t):
+        actual = float(np.linalg.norm(self.a.pos - self.b.pos))
+        dir_1 = self.b.pos - self.a.pos
+        dir_2 = self.a.pos - self.b.pos
+        g = (abs(actual - t) / actual) / 2
+        dir_1 = dir_1 * g
+        dir_2 = dir_2 * g
+        if actual < t:
+            self.a.n_dir = self.a.n_dir - dir_1
+            self.b.n_dir = self.b.n_dir - dir_2
+        if actual > t:
+            self.a.n_dir = self.a.n_dir + dir_1
+            self.b.n_dir = self.b.n_dir + dir_2
+        if actual == t:
+            self.a.n_dir = np.zeros(3)
+            self.b.n_dir = np.zeros(3)
+
+
+def _transcription(frame, surface, targets, edges, sweeps):
+    num = frame.params["num"]
+    (u0, u1), (v0, v1) = surface.domain
+    nodes = {}
+    for p in range(num):
+        for q in range(num):
+            pu = 0.25 + 0.5 * (p + 0.5) / (num - 1)
+            pv = 0.25 + 0.5 * q / (num - 1)
+            uv = (u0 + (u1 - u0) * (pu - 0.25) / 0.5, v0 + (v1 - v0) * (pv - 0.25) / 0.5)
+            nodes[p, q] = _Node(surface.evaluate(np.array([uv[0]]), np.array([uv[1]]), clamp=True)[0])
+    for i, (p, q) in enumerate(frame.grid.tolist()):
+        nodes[p, q] = _Node(frame.nodes[i])
+    state = {"r": 0.0}
+
+    def calc_val(s, start_range, end_range, average_length):
+        if s.len >= start_range and start_range < end_range:
+            state["r"] = average_length
+
+    for _ in range(sweeps):
+        spring1, spring2, spring3 = {}, {}, {}
+        for p in range(num - 1):  # display(): re-create the springs
+            for q in range((p % 2) * 2 + 1, num - 1, 4):
+                if p > 0 and q > 0:
+                    spring1[p, q] = _Spring(nodes[p, q], nodes[p - 1, q - 1])
+                    spring2[p, q] = _Spring(nodes[p, q], nodes[p, q + 1])
+                    spring3[p, q] = _Spring(nodes[p, q], nodes[p + 1, q - 1])
+        for p in range(1, num - 1):  # release()
+            for q in range((p % 2) * 2 + 1, num - 2, 4):
+                if p > 1 and p < num - 2 and q < num - 2 and q > 0:
+                    for c in range(len(targets)):
+                        calc_val(spring1[p, q], edges[c], edges[c + 1], targets[c])
+                    nodes[p, q].move()
+                    spring1[p, q].change_length(state["r"])
+                    for c in range(len(targets)):
+                        calc_val(spring3[p, q], edges[c], edges[c + 1], targets[c])
+                    nodes[p, q].move()
+                    spring3[p, q].change_length(state["r"])
+                    for c in range(len(targets)):
+                        calc_val(spring2[p, q], edges[c], edges[c + 1], targets[c])
+                    nodes[p, q].move()
+                    spring2[p, q].change_length(state["r"])
+                    nodes[p, q + 1].move()
+    return np.array([nodes[p, q].pos for p, q in frame.grid.tolist()])
+
+
+@pytest.mark.parametrize("method", ["range", "sort"])
+def test_release_matches_line_by_line_transcription(thesis, method):
+    f = hf.tessellate(thesis, layout="thesis", num=14)
+    c = hf.cluster(hf.metrics.strut_lengths(f), 3, method)
+    edges = c.edges.copy()
+    edges[0] += 1e-9 if method == "sort" else 0.0  # the shortest spring matches no class: r carries over
+    out = release(f, thesis, c.targets, edges, max_sweeps=4, move_tol=0.0)
+    ref = _transcription(f, thesis, c.targets, edges, 4)
+    assert out["sweeps"] == 4
+    assert np.abs(out["nodes"] - f.nodes).max() > 1.0  # the release moved nodes
+    np.testing.assert_allclose(out["nodes"], ref, atol=1e-9)
+
+
+def test_thesis_method_range_9_beside_the_seed(thesis, seed_frame):
+    rat = hf.rationalize(seed_frame, thesis, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=150)
+    rep = rat.report
+    assert rep["method"] == "thesis" and rep["k"] <= 9
+    # the seed reports mean deviation 0.7 and max 7 for this case
+    assert rep["deviation_mean"] <= 1.0
+    assert rep["deviation_max"] <= 7.0
+    fixed = np.abs(rat.displacement).max(axis=1) == 0
+    assert fixed.sum() > 0  # the seed's boundary does not move
+    assert rep["displacement"]["mean_abs_xyz"] > 0
+
+
+def test_thesis_method_needs_seed_grid(thesis):
+    f = hf.tessellate(thesis, cells=(3, 3))
+    with pytest.raises(hf.SettingsError):
+        hf.rationalize(f, thesis, lengths=3, method="thesis")
+
+
+# --- bad settings -------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kwargs", [dict(lengths=0), dict(lengths=-1), dict(lengths=2.5), dict(tol=-0.1),
+                                    dict(tol=0), dict(method="magic"), dict(cluster="median"),
+                                    dict(boundary="loose"), dict(angles=(170, 60)), dict(targets=[10.0, -1.0])])
+def test_bad_settings_raise(thesis, kwargs):
+    f = hf.tessellate(thesis, cells=(2, 2))
+    with pytest.raises(hf.SettingsError):
+        hf.rationalize(f, thesis, **kwargs)
