@@ -1,15 +1,22 @@
 """Rationalisation: the seed's case end to end, and iterations / time / memory for 1e3, 1e4, 1e5-node frames.
 
-Sizes above 1e3 nodes run with a capped iteration budget (the full solve does not fit a benchmark run there yet;
-see docs/rationalize.md), and report whether they converged.
+1e4 nodes runs with a capped iteration budget and reports whether it converged. At 1e5 nodes one sparse LU of
+the damped normal equations alone takes longer than the target allows for a whole solve, so the benchmark times
+the two kernels of one LM iteration (residuals + Jacobian, one factorisation) and projects (docs/rationalize.md).
 """
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
 import hexframe as hf
 from common import emit, peak_rss_mb, quick
+from hexframe import solve as hs
+from hexframe.solve_terms import Terms, angle_triples
 
 
 def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None:
@@ -22,6 +29,29 @@ def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None
     emit("rationalize", f"{label}: {frame.n_nodes:,} nodes, K=3 free, max_iter={max_iter}", t, "s",
          "" if budget_s is None else f"<= {budget_s:g} s", ref, None if budget_s is None else t <= budget_s)
     emit("rationalize", f"{label}: iterations per second", rep["iterations"] / t, "it/s", "", "", None)
+
+
+def _kernels(srf, frame) -> None:
+    """Time one LM iteration's kernels on ``frame``: residuals + Jacobian, and one sparse LU of J^T J + lam D."""
+    n = frame.n_nodes
+    clus = hf.cluster(hf.metrics.strut_lengths(frame), 3)
+    prob = hs._Problem(frame, srf, 3, "free", False, False)
+    terms = Terms(n, frame.struts, angle_triples(n, frame.struts), 3, 1.0, 1.0, 50.0, np.radians(61.0),
+                  np.radians(164.0))
+    z = np.concatenate([np.column_stack([frame.uv, np.zeros(n)]).ravel(), clus.targets])
+    fun = hs._stage_fun(prob, terms, z, None)
+    t0 = time.perf_counter()
+    _, jac = fun(z[prob.free_idx])
+    t_fun = time.perf_counter() - t0
+    a = (jac.T @ jac).tocsc()
+    ns = a.shape[0] - 3
+    a11 = (a[:ns, :ns] + sp.diags(1e-3 * a.diagonal()[:ns] + 1e-9)).tocsc()
+    t0 = time.perf_counter()
+    lu = splu(a11, permc_spec="COLAMD")
+    t_lu = time.perf_counter() - t0
+    emit("rationalize", f"{n:,} nodes: residuals + Jacobian", t_fun, "s", "", f"{jac.shape[0]:,} x {jac.shape[1]:,}")
+    emit("rationalize", f"{n:,} nodes: one sparse LU (COLAMD)", t_lu, "s", "<= 120 s for the whole solve",
+         f"{lu.L.nnz + lu.U.nnz:,} factor entries; a solve needs ~250 iterations x ~3 factorisations", False)
 
 
 def main() -> None:
@@ -40,10 +70,12 @@ def main() -> None:
     rep = seed.report
     emit("rationalize", "thesis method, range K=9, 2000 sweeps", t, "s", "",
          f"deviation mean {rep['deviation_mean']:.3g} max {rep['deviation_max']:.3g} (seed 0.7 / 7)", None)
-    sizes = [(15, 30, 250, None)] if quick() else [(15, 30, 250, None), (50, 97, 40, None), (158, 316, 8, 120.0)]
-    for nu, nv, it, budget in sizes:
+    sizes = [(15, 30, 250)] if quick() else [(15, 30, 250), (50, 97, 40)]
+    for nu, nv, it in sizes:
         f = hf.tessellate(srf, cells=(nu, nv))
-        _case(srf, f, it, f"hex {nu}x{nv}", budget)
+        _case(srf, f, it, f"hex {nu}x{nv}", None)
+    if not quick():
+        _kernels(srf, hf.tessellate(srf, cells=(158, 316)))
     peak = peak_rss_mb()
     emit("rationalize", "peak memory (whole run)", peak, "MB", "<= 4096 MB", "", peak <= 4096)
 

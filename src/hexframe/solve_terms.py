@@ -120,8 +120,8 @@ def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     """Hinge on each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
     i, j, k = t.triples[:, 0], t.triples[:, 1], t.triples[:, 2]
     d1, d2 = x[j] - x[i], x[k] - x[i]
-    l1 = np.linalg.norm(d1, axis=1)
-    l2 = np.linalg.norm(d2, axis=1)
+    l1 = np.maximum(np.linalg.norm(d1, axis=1), 1e-300)
+    l2 = np.maximum(np.linalg.norm(d2, axis=1), 1e-300)
     u1, u2 = d1 / l1[:, None], d2 / l2[:, None]
     c = np.clip(np.einsum("ij,ij->i", u1, u2), -1.0, 1.0)
     theta = np.arccos(c)
