@@ -21,7 +21,8 @@ from hexframe.solve_terms import Terms, angle_triples
 
 def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None:
     t0 = time.perf_counter()
-    rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="free", max_iter=max_iter)
+    rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="free", max_iter=max_iter,
+                         restarts=0)
     t = time.perf_counter() - t0
     rep = rat.report
     ref = (f"{rep['iterations']} LM iterations + {rep['polish_steps']} polish, converged={rep['converged']}, "

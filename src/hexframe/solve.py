@@ -364,6 +364,7 @@ def rationalize(
     margin: float = 1.0,
     reassign: bool = True,
     schedule=None,
+    restarts: int = 3,
 ) -> Rationalization:
     """Bring every strut of ``frame`` to one of K standard lengths, keeping the nodes near ``surface``.
 
@@ -387,7 +388,7 @@ def rationalize(
         Hold the targets; otherwise the solver moves them with the nodes.
     angles : (min, max) degrees, the node-angle envelope
     max_iter : int, optional
-        ``solve``: Levenberg-Marquardt iterations over all stages (default 250); ``thesis``: sweeps
+        ``solve``: Levenberg-Marquardt iterations over all stages of one pass (default 250); ``thesis``: sweeps
         (default 20000).
     callback : callable, optional
         Called with a progress dict (stage, iteration, cost) after every iteration.
@@ -401,6 +402,9 @@ def rationalize(
         clustering's assignment is kept throughout).
     schedule : sequence of (length weight, angle weight, on_surface, share of max_iter), optional
         ``solve``: the continuation stages (default ``DEFAULT_SCHEDULE``); closeness has weight 1.
+    restarts : int
+        ``solve``: when a pass misses the tolerance or the envelope, run the schedule again from its result
+        (re-clustering its lengths) up to this many times; the best pass is returned.
 
     Returns
     -------
@@ -435,13 +439,34 @@ def rationalize(
                  "iterations": out["sweeps"], "solver_converged": out["converged"], "reason": out["reason"],
                  "released_struts": int(out["released"].sum())}
     else:
-        x, uv, tg_all, assign_all, info = _solve(
-            frame, surface, clus, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
-            precision=precision, max_iter=250 if max_iter is None else int(max_iter), reassign=reassign,
-            schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule), callback=callback)
-        new = frame.with_nodes(x, uv)
-        tg, assign = _compact(tg_all, assign_all)
-        extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info}
+        current, clus_a, best, total_iters = frame, clus, None, 0
+        for attempt in range(int(restarts) + 1):
+            x, uv, tg_all, assign_all, info = _solve(
+                current, surface, clus_a, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
+                precision=precision, max_iter=250 if max_iter is None else int(max_iter), reassign=reassign,
+                schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule), callback=callback)
+            total_iters += info["iterations"]
+            runs = attempt + 1
+            cand = frame.with_nodes(x, uv)
+            tg_c, assign_c = _compact(tg_all, assign_all)
+            rep_c = _report(frame, cand, surface, tg_c, assign_c, t, angles, {})[0]
+            merit = (not (rep_c["struts_outside_tol"] == 0 and rep_c["envelope_ok"]),
+                     rep_c["struts_outside_tol"] + rep_c["quality"]["angle_violations"], rep_c["deviation_max"])
+            if best is None or merit < best[0]:
+                best = (merit, cand, tg_c, assign_c, info, attempt)
+            if not merit[0]:
+                break
+            # warm restart from this result: re-cluster its lengths (or keep the given targets)
+            current = cand
+            lens_c = metrics.strut_lengths(cand)
+            if targets is None:
+                clus_a = _initial_clustering(lens_c, lengths, t, cluster, None)
+            else:
+                clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
+        _, new, tg, assign, info, attempt = best
+        extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
+                 "iterations": total_iters, "passes": runs,
+                 "best_pass": attempt + 1}
     report, err, dev, disp = _report(frame, new, surface, tg, assign, t, angles, extra)
     met = report["struts_outside_tol"] == 0 and report["envelope_ok"]
     if method == "thesis":
