@@ -140,14 +140,15 @@ def test_thesis_k3_slide_quality_bar(thesis, seed_frame):
     assert q["inverted_cells"] == 0 and q["self_intersecting_cells"] == 0 and q["outside_domain"] == 0
 
 
-@pytest.mark.xfail(strict=True, reason="K=1 free: every strut within tol and the envelope held after 3 passes, "
-                                       "but the max deviation is 3.1 mm, above the 2 mm bar; see docs/rationalize.md")
 def test_thesis_k1_free_quality_bar(thesis, seed_frame):
     rat = hf.rationalize(seed_frame, thesis, lengths=1, tol=0.1, boundary="free")
     rep = rat.report
     assert rat.converged, rep["reason"]
     assert rat.targets.size == 1 and rep["max_length_error"] <= 0.1
-    assert rep["quality"]["ok"]
+    assert rep["max_length_error"] <= 1e-3
+    q = rep["quality"]
+    assert q["ok"] and q["inverted_cells"] == 0 and q["outside_domain"] == 0
+    assert 60.0 <= rep["angle_min"] and rep["angle_max"] <= 165.0
     assert rep["deviation_max"] <= 2.0
 
 

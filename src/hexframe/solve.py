@@ -364,7 +364,7 @@ def rationalize(
     margin: float = 1.0,
     reassign: bool = True,
     schedule=None,
-    restarts: int = 3,
+    restarts: int = 6,
 ) -> Rationalization:
     """Bring every strut of ``frame`` to one of K standard lengths, keeping the nodes near ``surface``.
 
@@ -403,8 +403,10 @@ def rationalize(
     schedule : sequence of (length weight, angle weight, on_surface, share of max_iter), optional
         ``solve``: the continuation stages (default ``DEFAULT_SCHEDULE``); closeness has weight 1.
     restarts : int
-        ``solve``: when a pass misses the tolerance or the envelope, run the schedule again from its result
-        (re-clustering its lengths) up to this many times; the best pass is returned.
+        ``solve``: when a pass misses the tolerance or the envelope — or meets them with a worst deviation
+        above ``precision`` that still falls by more than 5% from feasible pass to feasible pass — run the
+        schedule again from its result (re-clustering its lengths) up to this many times; the best pass is
+        returned.
 
     Returns
     -------
@@ -439,7 +441,7 @@ def rationalize(
                  "iterations": out["sweeps"], "solver_converged": out["converged"], "reason": out["reason"],
                  "released_struts": int(out["released"].sum())}
     else:
-        current, clus_a, best, total_iters = frame, clus, None, 0
+        current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
         for attempt in range(int(restarts) + 1):
             x, uv, tg_all, assign_all, info = _solve(
                 current, surface, clus_a, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
@@ -454,8 +456,10 @@ def rationalize(
                      rep_c["struts_outside_tol"] + rep_c["quality"]["angle_violations"], rep_c["deviation_max"])
             if best is None or merit < best[0]:
                 best = (merit, cand, tg_c, assign_c, info, attempt)
-            if not merit[0]:
-                break
+            if not merit[0]:  # feasible: go on only while the worst deviation still falls by more than 5%
+                if merit[2] <= precision or (last_dev is not None and merit[2] >= 0.95 * last_dev):
+                    break
+                last_dev = merit[2]
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
             current = cand
             lens_c = metrics.strut_lengths(cand)
