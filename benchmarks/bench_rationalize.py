@@ -65,11 +65,12 @@ def main() -> None:
     emit("rationalize", "thesis num=50, K=3 slide, end to end", t, "s", "<= 2 s",
          f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
          t <= 2.0)
+    sweeps = 200 if quick() else 2000
     t0 = time.perf_counter()
-    seed = hf.rationalize(frame, srf, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=2000)
+    seed = hf.rationalize(frame, srf, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=sweeps)
     t = time.perf_counter() - t0
     rep = seed.report
-    emit("rationalize", "thesis method, range K=9, 2000 sweeps", t, "s", "",
+    emit("rationalize", f"thesis method, range K=9, {sweeps} sweeps", t, "s", "",
          f"deviation mean {rep['deviation_mean']:.3g} max {rep['deviation_max']:.3g} (seed 0.7 / 7)", None)
     sizes = [(15, 30, 250)] if quick() else [(15, 30, 250), (50, 97, 40)]
     for nu, nv, it in sizes:

@@ -272,3 +272,14 @@ def test_bad_settings_raise(thesis, kwargs):
     f = hf.tessellate(thesis, cells=(2, 2))
     with pytest.raises(hf.SettingsError):
         hf.rationalize(f, thesis, **kwargs)
+
+
+def test_callback_reports_progress_and_result_is_deterministic():
+    srf = examples.plane((100.0, 60.0))
+    f = hf.tessellate(srf, cells=(2, 1))
+    seen = []
+    a = hf.rationalize(f, srf, lengths=2, tol=0.1, boundary="free", callback=seen.append)
+    b = hf.rationalize(f, srf, lengths=2, tol=0.1, boundary="free")
+    assert seen and {"stage", "iteration", "cost"} <= set(seen[0])
+    np.testing.assert_array_equal(a.frame.nodes, b.frame.nodes)
+    np.testing.assert_array_equal(a.assignment, b.assignment)
