@@ -10,6 +10,7 @@
 import logging
 
 from . import metrics
+from .cluster import Clustering, cluster
 from .errors import (
     DomainError,
     FrameError,
@@ -21,6 +22,7 @@ from .errors import (
 )
 from .frame import Frame, load_frame, save_frame
 from .relax import RelaxResult, relax
+from .solve import Rationalization, rationalize
 from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
 from .tessellate import tessellate
 
@@ -48,4 +50,8 @@ __all__ = [
     "tessellate",
     "relax",
     "RelaxResult",
+    "cluster",
+    "Clustering",
+    "rationalize",
+    "Rationalization",
 ]

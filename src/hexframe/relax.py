@@ -402,7 +402,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
                                   settings=LMSettings(max_iter=max(budget, 1), ftol=ftol,
                                                       cost_target=cost_target, solver=solver,
-                                                      permc_spec="COLAMD", cg_rtol=_CG_RTOL))
+                                                      cg_rtol=_CG_RTOL))
         x = res.x
         total += res.iterations
         history.extend(res.history)
