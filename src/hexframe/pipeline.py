@@ -1,0 +1,679 @@
+"""The whole run as library calls: surface -> tessellate -> relax -> rationalize -> assess.
+
+>>> import hexframe as hf
+>>> from hexframe.pipeline import Settings, run
+>>> result = run("thesis", Settings(num=20, lengths=3))      # doctest: +SKIP
+>>> result.summary["rationalized"]["lengths"]                # doctest: +SKIP
+
+Units: every stage works in millimetres. A surface in other units (``"m"``, ``"cm"``, ``"in"``, ``"ft"``) is
+scaled to mm when it enters :func:`run`; tolerances (``tol``, in mm) are never rescaled. The summary records the
+source units and the factor applied (``surface.source_units``, ``surface.scale_to_mm``).
+
+``lengths="auto"`` searches the fewest K for which the rationalisation succeeds (every strut within ``tol`` of its
+target and the quality envelope held): K = 1, 2, 4, ... until success (capped at the variations of the relaxed
+frame, where plain grouping already meets the tolerance), then bisection between the last failure and the first
+success. Success is assumed monotone in K; every K tried is listed in ``summary["lengths_search"]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from .errors import SettingsError, SurfaceError
+from .frame import Frame
+from .surface.io import load_surface, surface_from_dict, surface_to_dict
+from .surface.nurbs import NurbsSurface
+from .tessellate import tessellate
+
+__all__ = [
+    "Settings",
+    "RunResult",
+    "run",
+    "resolve_settings",
+    "to_mm",
+    "surface_info",
+    "assess",
+    "build_summary",
+    "UNIT_SCALE",
+    "MAX_RUN_NODES",
+    "RELAX_METHODS",
+    "BOUNDARY_MODES",
+    "CLUSTER_METHODS",
+    "SOLVE_METHODS",
+]
+
+log = logging.getLogger("hexframe")
+
+UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "ft": 304.8}
+MAX_RUN_NODES = 2_000_000  # relaxation and rationalisation hold several sparse (n x n) systems; beyond: refuse
+RELAX_METHODS = ("equalize", "thesis", "none")
+BOUNDARY_MODES = ("fixed", "slide", "free")
+CLUSTER_METHODS = ("kmeans", "sort", "range", "cover")
+SOLVE_METHODS = ("solve", "thesis")
+LAYOUTS = ("hex", "thesis")
+DEFAULT_HEX_CELLS = (20, 20)
+DEFAULT_NUM = 50
+
+Progress = Callable[[str, str, Any], None]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Every choice of a run. ``None`` means "the default for this surface" (see :func:`resolve_settings`).
+
+    Parameters
+    ----------
+    layout : {"hex", "thesis"} or None
+        Default: "thesis" for the built-in thesis surface or when ``num`` is given, else "hex".
+    num : int or None
+        Thesis-layout grid size (default 50).
+    cells : (int, int) or None
+        Hex layout: cells across u and v (default (20, 20) when no ``strut_length``).
+    strut_length : float or None, mm
+        Hex layout: the wanted mean strut length.
+    relax : {"equalize", "thesis", "none"}
+    boundary : {"fixed", "slide", "free"}
+    lengths : int >= 1 or "auto"
+        Number of target lengths K.
+    cluster : {"kmeans", "sort", "range", "cover"}
+    method : {"solve", "thesis"}
+    tol : float > 0, mm
+        Length tolerance: a strut is within tolerance when |L - target| <= tol.
+    angles : (float, float), degrees
+        Quality envelope for node angles.
+    node_tol : float > 0, degrees
+        Angular tolerance for node types.
+    """
+
+    layout: str | None = None
+    num: int | None = None
+    cells: tuple[int, int] | None = None
+    strut_length: float | None = None
+    relax: str = "equalize"
+    boundary: str = "slide"
+    lengths: int | str = 3
+    cluster: str = "kmeans"
+    method: str = "solve"
+    tol: float = 0.1
+    angles: tuple[float, float] = (60.0, 165.0)
+    node_tol: float = 0.5
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["cells"] = None if self.cells is None else list(self.cells)
+        d["angles"] = list(self.angles)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Settings:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise SettingsError(f"settings: unknown key(s) {', '.join(unknown)}")
+        kw = dict(d)
+        if kw.get("cells") is not None:
+            kw["cells"] = tuple(kw["cells"])
+        if kw.get("angles") is not None:
+            kw["angles"] = tuple(kw["angles"])
+        return cls(**kw)
+
+
+def _choice(value: str, options: tuple[str, ...], name: str) -> str:
+    if value not in options:
+        raise SettingsError(f"{name}: unknown value {value!r}; choose one of {', '.join(options)}")
+    return value
+
+
+def _positive(value, name: str) -> float:
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise SettingsError(f"{name}: expected a positive number, got {value!r}") from None
+    if not math.isfinite(f) or f <= 0:
+        raise SettingsError(f"{name}: expected a positive number, got {value!r}")
+    return f
+
+
+def _whole(value, name: str) -> int:
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}") from None
+    if not math.isfinite(f) or f != int(f) or f < 1:
+        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}")
+    return int(f)
+
+
+def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
+    """Validate ``settings`` and fill the surface-dependent defaults.
+
+    Raises
+    ------
+    SettingsError
+        Naming the first bad field.
+    """
+    s = settings
+    given_density = s.cells is not None or s.strut_length is not None
+    if s.cells is not None and s.strut_length is not None:
+        raise SettingsError("density: give either cells or strut_length, not both")
+    layout = s.layout
+    if layout is None:
+        layout = "thesis" if (s.num is not None or (not given_density and surface.name == "thesis")) else "hex"
+    _choice(layout, LAYOUTS, "layout")
+    num, cells, strut_length = s.num, s.cells, s.strut_length
+    if layout == "thesis":
+        if given_density:
+            raise SettingsError("layout thesis: the density is set by num alone (cells/strut length need --layout hex)")
+        num = _whole(DEFAULT_NUM if num is None else num, "num")
+    else:
+        if num is not None:
+            raise SettingsError("num: only the thesis layout takes num; use cells or strut length for hex")
+        if cells is not None:
+            try:
+                cu, cv = cells
+            except (TypeError, ValueError):
+                raise SettingsError(f"cells: expected two counts (nu, nv), got {cells!r}") from None
+            cells = (_whole(cu, "cells[u]"), _whole(cv, "cells[v]"))
+        elif strut_length is not None:
+            strut_length = _positive(strut_length, "strut length")
+        else:
+            cells = DEFAULT_HEX_CELLS
+    lengths = s.lengths
+    if lengths != "auto":
+        lengths = _whole(lengths, "lengths")
+    try:
+        lo, hi = (float(a) for a in s.angles)
+    except (TypeError, ValueError):
+        raise SettingsError(f"angles: expected two numbers (min, max) in degrees, got {s.angles!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi <= 180.0):
+        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {s.angles!r}")
+    return replace(
+        s,
+        layout=layout,
+        num=num,
+        cells=cells,
+        strut_length=strut_length,
+        relax=_choice(s.relax, RELAX_METHODS, "relax"),
+        boundary=_choice(s.boundary, BOUNDARY_MODES, "boundary"),
+        lengths=lengths,
+        cluster=_choice(s.cluster, CLUSTER_METHODS, "cluster"),
+        method=_choice(s.method, SOLVE_METHODS, "method"),
+        tol=_positive(s.tol, "tol"),
+        angles=(lo, hi),
+        node_tol=_positive(s.node_tol, "node tolerance"),
+    )
+
+
+# ---------------------------------------------------------------------- surfaces
+def to_mm(surface: NurbsSurface) -> tuple[NurbsSurface, float]:
+    """``surface`` scaled to millimetres, and the factor applied (1.0 when already in mm).
+
+    Raises
+    ------
+    SurfaceError
+        Unknown units.
+    """
+    units = surface.units.strip().lower()
+    if units not in UNIT_SCALE:
+        raise SurfaceError(f"surface {surface.name!r}: unknown units {surface.units!r}; use one of "
+                           f"{', '.join(UNIT_SCALE)}")
+    k = UNIT_SCALE[units]
+    if k == 1.0 and surface.units == "mm":
+        return surface, 1.0
+    return NurbsSurface(surface.degree, surface.knots, surface.control_points * k, surface.weights, units="mm",
+                        name=surface.name), k
+
+
+def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
+    """Degree, control net, domain, units, bounding box and principal curvature range of ``surface``.
+
+    Principal curvatures come from the first (E, F, G) and second (L, M, N) fundamental forms on a
+    ``samples x samples`` grid: K = (LN - M^2)/(EG - F^2), H = (EN - 2FM + GL)/(2(EG - F^2)),
+    k1,2 = H +- sqrt(H^2 - K). Curvatures are in 1/units; radii in units.
+    """
+    (u0, u1), (v0, v1) = surface.domain
+    uu, vv = np.meshgrid(np.linspace(u0, u1, samples), np.linspace(v0, v1, samples), indexing="ij")
+    S, Su, Sv, Suu, Suv, Svv = surface.derivatives(uu.ravel(), vv.ravel())
+    n = np.cross(Su, Sv)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12 * max(1.0, float(np.max(norm)))
+    n = n[ok] / norm[ok, None]
+    E, F, G = (np.einsum("ij,ij->i", a[ok], b[ok]) for a, b in ((Su, Su), (Su, Sv), (Sv, Sv)))
+    L, M, N = (np.einsum("ij,ij->i", a[ok], n) for a in (Suu, Suv, Svv))
+    den = E * G - F * F
+    K = (L * N - M * M) / den
+    H = (E * N - 2 * F * M + G * L) / (2 * den)
+    disc = np.sqrt(np.maximum(H * H - K, 0.0))
+    k1, k2 = H + disc, H - disc
+    kmax = np.maximum(np.abs(k1), np.abs(k2))
+    cps = surface.control_points.reshape(-1, 3)
+    lo, hi = S.min(axis=0), S.max(axis=0)
+    return {
+        "name": surface.name,
+        "units": surface.units,
+        "degree": list(surface.degree),
+        "control_net": list(surface.shape),
+        "rational": surface.is_rational,
+        "domain": [list(surface.domain[0]), list(surface.domain[1])],
+        "bbox_min": lo.tolist(),
+        "bbox_max": hi.tolist(),
+        "bbox_size": (hi - lo).tolist(),
+        "control_bbox_size": np.ptp(cps, axis=0).tolist(),
+        "samples": int(ok.sum()),
+        "degenerate_samples": int((~ok).sum()),
+        "k1_range": [float(k1.min()), float(k1.max())] if k1.size else [math.nan, math.nan],
+        "k2_range": [float(k2.min()), float(k2.max())] if k2.size else [math.nan, math.nan],
+        "gaussian_range": [float(K.min()), float(K.max())] if K.size else [math.nan, math.nan],
+        "min_radius": float(1.0 / kmax.max()) if kmax.size and kmax.max() > 0 else math.inf,
+    }
+
+
+def _estimate_nodes(surface: NurbsSurface, s: Settings) -> int:
+    if s.layout == "thesis":
+        return int(0.5 * s.num * s.num)
+    if s.cells is not None:
+        return (2 * s.cells[0] + 1) * (s.cells[1] + 1)
+    (u0, u1), (v0, v1) = surface.domain
+    uu, vv = np.meshgrid(np.linspace(u0, u1, 33), np.linspace(v0, v1, 33), indexing="ij")
+    _, su, sv = surface.first_derivatives(uu.ravel(), vv.ravel())
+    area = float(np.linalg.norm(np.cross(su, sv), axis=1).mean()) * (u1 - u0) * (v1 - v0)
+    return int(2.0 * area / (1.5 * math.sqrt(3.0) * s.strut_length**2)) + 1  # two nodes per hexagon
+
+
+# ---------------------------------------------------------------------- result
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """Everything a run produced; :meth:`to_dict` / :meth:`from_dict` make ``frame.json`` lossless.
+
+    Attributes
+    ----------
+    surface : NurbsSurface, mm
+    settings : Settings (resolved)
+    initial, relaxed, final : Frame
+        Tessellated, relaxed and rationalised frames (same topology, same ids).
+    targets : (K,) float, mm, ascending
+    assignment : (m,) int64, target index of each strut
+    deviation : (n,) float, mm, final node distance to the surface
+    relax_report, rationalize_report : dict
+        The stages' own reports (JSON-ready).
+    timings : dict, seconds per stage
+    source : dict, where the surface came from (``source``, ``source_units``, ``scale_to_mm``)
+    lengths_search : list of dict, every K tried by ``lengths="auto"`` (one entry otherwise)
+    summary : dict, the keys documented in docs/summary.md
+    """
+
+    surface: NurbsSurface
+    settings: Settings
+    initial: Frame
+    relaxed: Frame
+    final: Frame
+    targets: np.ndarray
+    assignment: np.ndarray
+    deviation: np.ndarray
+    relax_report: dict
+    rationalize_report: dict
+    timings: dict
+    source: dict
+    lengths_search: list = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when every strut is within tolerance and the quality envelope holds."""
+        return bool(self.summary["ok"])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``frame.json`` document: the final frame's fields plus a ``run`` block with everything else."""
+        from . import __version__
+
+        d = self.final.to_dict()
+        d["run"] = {
+            "hexframe": __version__,
+            "surface": surface_to_dict(self.surface),
+            "source": _jsonable(self.source),
+            "settings": self.settings.to_dict(),
+            "initial": {"nodes": self.initial.nodes.tolist(), "uv": self.initial.uv.tolist()},
+            "relaxed": {"nodes": self.relaxed.nodes.tolist(), "uv": self.relaxed.uv.tolist()},
+            "targets": self.targets.tolist(),
+            "assignment": self.assignment.tolist(),
+            "deviation": self.deviation.tolist(),
+            "relax_report": _jsonable(self.relax_report),
+            "rationalize_report": _jsonable(self.rationalize_report),
+            "timings_s": _jsonable(self.timings),
+            "lengths_search": _jsonable(self.lengths_search),
+            "summary": self.summary,
+        }
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str = "frame.json") -> RunResult:
+        """Inverse of :meth:`to_dict`.
+
+        Raises
+        ------
+        FrameError, SurfaceFormatError, SettingsError
+            Missing or malformed fields, named with ``where``.
+        """
+        final = Frame.from_dict(d, where=where)
+        r = d.get("run")
+        if not isinstance(r, Mapping):
+            raise SettingsError(f"{where}: missing the 'run' block (was it written by 'hexframe run'?)")
+        missing = [k for k in ("surface", "settings", "initial", "relaxed", "targets", "assignment", "deviation",
+                               "summary") if k not in r]
+        if missing:
+            raise SettingsError(f"{where}: 'run' block lacks {', '.join(missing)}")
+        surface = surface_from_dict(r["surface"], where=f"{where}: run.surface")
+        try:
+            initial = final.with_nodes(np.asarray(r["initial"]["nodes"], float), np.asarray(r["initial"]["uv"], float))
+            relaxed = final.with_nodes(np.asarray(r["relaxed"]["nodes"], float), np.asarray(r["relaxed"]["uv"], float))
+            targets = np.asarray(r["targets"], dtype=np.float64).reshape(-1)
+            assignment = np.asarray(r["assignment"], dtype=np.int64).reshape(-1)
+            deviation = np.asarray(r["deviation"], dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError, KeyError) as exc:
+            raise SettingsError(f"{where}: malformed 'run' arrays ({exc})") from None
+        if assignment.shape != (final.n_struts,) or deviation.shape != (final.n_nodes,):
+            raise SettingsError(f"{where}: 'run' arrays do not match the frame ({final.n_struts} struts, "
+                                f"{final.n_nodes} nodes)")
+        if assignment.size and (assignment.min() < 0 or assignment.max() >= targets.size):
+            raise SettingsError(f"{where}: run.assignment refers to a target outside 0..{targets.size - 1}")
+        return cls(
+            surface=surface,
+            settings=Settings.from_dict(r["settings"]),
+            initial=initial,
+            relaxed=relaxed,
+            final=final,
+            targets=targets,
+            assignment=assignment,
+            deviation=deviation,
+            relax_report=dict(r.get("relax_report", {})),
+            rationalize_report=dict(r.get("rationalize_report", {})),
+            timings=dict(r.get("timings_s", {})),
+            source=dict(r.get("source", {})),
+            lengths_search=list(r.get("lengths_search", [])),
+            summary=dict(r["summary"]),
+        )
+
+
+def _jsonable(x: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays to Python, NaN and infinity to None."""
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if x is None or isinstance(x, str):
+        return x
+    return str(x)
+
+
+# ---------------------------------------------------------------------- stages
+def _relax(frame: Frame, surface: NurbsSurface, s: Settings, callback) -> tuple[Frame, dict]:
+    if s.relax == "none":
+        return frame, {"method": "none"}
+    from .relax import relax
+
+    res = relax(frame, surface, method=s.relax, boundary=s.boundary, angles=s.angles, tol=s.tol, callback=callback)
+    return res.frame, dict(res.report)
+
+
+def _rationalize(frame: Frame, surface: NurbsSurface, s: Settings, k: int, callback):
+    from .solve import rationalize
+
+    return rationalize(frame, surface, lengths=k, tol=s.tol, boundary=s.boundary, method=s.method,
+                       cluster=s.cluster, angles=s.angles, callback=callback)
+
+
+def _sorted_targets(targets: np.ndarray, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Targets in ascending order (class A is the shortest) and the assignment renumbered to match."""
+    targets = np.asarray(targets, dtype=np.float64).reshape(-1)
+    order = np.argsort(targets, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return targets[order], rank[np.asarray(assignment, dtype=np.int64)]
+
+
+def assess(frame: Frame, surface: NurbsSurface, targets: np.ndarray, assignment: np.ndarray, tol: float,
+           angles: tuple[float, float]) -> dict[str, Any]:
+    """Independent check of a rationalised frame: length errors against the targets and the quality envelope.
+
+    Returns
+    -------
+    dict
+        ``max_length_error`` (mm), ``within_tolerance`` (fraction of struts with |L - target| <= tol),
+        ``out_of_tolerance`` (count), ``quality`` (:func:`hexframe.metrics.quality`), ``ok``.
+    """
+    lengths = metrics.strut_lengths(frame)
+    err = np.abs(lengths - targets[assignment])
+    within = err <= tol * (1.0 + 1e-9)
+    q = metrics.quality(frame, surface, angles)
+    return {
+        "max_length_error": float(err.max()) if err.size else 0.0,
+        "within_tolerance": float(within.mean()) if err.size else 1.0,
+        "out_of_tolerance": int((~within).sum()),
+        "quality": q,
+        "ok": bool(within.all() and q["ok"]),
+    }
+
+
+def _attempt(relaxed, surface, s, k, callback):
+    rat = _rationalize(relaxed, surface, s, k, callback)
+    targets, assignment = _sorted_targets(rat.targets, rat.assignment)
+    check = assess(rat.frame, surface, targets, assignment, s.tol, s.angles)
+    entry = {"lengths": int(k), "targets": int(targets.size), "ok": check["ok"],
+             "max_length_error": check["max_length_error"], "within_tolerance": check["within_tolerance"],
+             "envelope_ok": check["quality"]["ok"]}
+    return rat, targets, assignment, check, entry
+
+
+def run(surface: str | NurbsSurface, settings: Settings | None = None, *, surface_name: str | None = None,
+        surface_index: int | None = None, progress: Progress | None = None) -> RunResult:
+    """Run every stage and return the :class:`RunResult`.
+
+    Parameters
+    ----------
+    surface : NurbsSurface, built-in name or path (.json / .3dm)
+    settings : Settings, optional (defaults: see :class:`Settings`)
+    surface_name, surface_index : optional
+        Pick an object of a .3dm file.
+    progress : callable(stage, event, info), optional
+        Called with ``event`` "start", "step" (``info`` is what the stage's callback passed) and "end".
+
+    Raises
+    ------
+    HexframeError
+        Bad surface or settings, named.
+    """
+    settings = Settings() if settings is None else settings
+    if progress is None:
+        def progress(stage, event, info):
+            return None
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    source_name = surface.name if isinstance(surface, NurbsSurface) else str(surface)
+    loaded = load_surface(surface, name=surface_name, index=surface_index)
+    source_units = loaded.units
+    srf, scale = to_mm(loaded)
+    s = resolve_settings(srf, settings)
+    timings["load"] = time.perf_counter() - t0
+
+    n_est = _estimate_nodes(srf, s)
+    if n_est > MAX_RUN_NODES:
+        raise SettingsError(f"density: about {n_est:,} nodes, more than the {MAX_RUN_NODES:,} a run can hold in "
+                            "memory; use fewer cells, a smaller num or a longer strut length")
+
+    def stage(name):
+        return lambda *a, **k: progress(name, "step", a[0] if a else k)
+
+    progress("tessellate", "start", None)
+    t = time.perf_counter()
+    if s.layout == "thesis":
+        initial = tessellate(srf, layout="thesis", num=s.num)
+    elif s.cells is not None:
+        initial = tessellate(srf, layout="hex", cells=s.cells)
+    else:
+        initial = tessellate(srf, layout="hex", strut_length=s.strut_length)
+    timings["tessellate"] = time.perf_counter() - t
+    progress("tessellate", "end", None)
+    log.info("tessellated: %s", initial)
+
+    progress("relax", "start", None)
+    t = time.perf_counter()
+    relaxed, relax_report = _relax(initial, srf, s, stage("relax"))
+    timings["relax"] = time.perf_counter() - t
+    progress("relax", "end", None)
+
+    progress("rationalize", "start", None)
+    t = time.perf_counter()
+    search: list[dict] = []
+    if s.lengths == "auto":
+        best = _auto_lengths(relaxed, srf, s, stage("rationalize"), search)
+    else:
+        best = _attempt(relaxed, srf, s, s.lengths, stage("rationalize"))
+        search.append(best[4])
+    rat, targets, assignment, check, _ = best
+    timings["rationalize"] = time.perf_counter() - t
+    progress("rationalize", "end", None)
+
+    result = RunResult(
+        surface=srf,
+        settings=s,
+        initial=initial,
+        relaxed=relaxed,
+        final=rat.frame,
+        targets=targets,
+        assignment=assignment,
+        deviation=np.asarray(rat.deviation, dtype=np.float64),
+        relax_report=_jsonable(relax_report),
+        rationalize_report=_jsonable(dict(rat.report)),
+        timings=timings,
+        source={"source": source_name, "source_units": source_units, "scale_to_mm": scale},
+        lengths_search=search,
+    )
+    t = time.perf_counter()
+    summary = build_summary(result, check)
+    timings["assess"] = time.perf_counter() - t
+    summary["timings_s"] = {k: round(v, 4) for k, v in timings.items()}
+    summary["timings_s"]["total"] = round(time.perf_counter() - t0, 4)
+    return replace(result, summary=summary)
+
+
+def _auto_lengths(relaxed, srf, s, callback, search):
+    """Fewest K with success: doubling from 1 (capped at the relaxed frame's variations), then bisection."""
+    cap = max(1, metrics.variations(metrics.strut_lengths(relaxed), s.tol))
+    tried: dict[int, tuple] = {}
+
+    def attempt(k):
+        if k not in tried:
+            tried[k] = _attempt(relaxed, srf, s, k, callback)
+            search.append(tried[k][4])
+        return tried[k]
+
+    lo, k = 0, 1  # lo: largest K known to fail
+    while True:
+        if attempt(k)[3]["ok"]:
+            break
+        lo = k
+        if k >= cap:
+            best = max(tried.values(), key=lambda a: (a[3]["quality"]["ok"], a[3]["within_tolerance"], -a[1].size))
+            return best
+        k = min(2 * k, cap)
+    hi = k
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if attempt(mid)[3]["ok"]:
+            hi = mid
+        else:
+            lo = mid
+    return tried[hi]
+
+
+def _length_block(lengths: np.ndarray, tol: float) -> dict[str, Any]:
+    st = metrics.length_stats(lengths, tol)
+    return {"variations": int(st["variations"]), "distinct": int(st["distinct"]), "mean": float(st["mean"]),
+            "std": float(st["std"]), "min": float(st["min"]), "max": float(st["max"])}
+
+
+def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ``summary.json`` document (keys documented in docs/summary.md); ``check`` from :func:`assess`."""
+    from . import __version__
+    from .fabricate import class_labels, node_types
+
+    r, s = result, result.settings
+    if check is None:
+        check = assess(r.final, r.surface, r.targets, r.assignment, s.tol, s.angles)
+    q = check["quality"]
+    final_lengths = metrics.strut_lengths(r.final)
+    counts = np.bincount(r.assignment, minlength=r.targets.size)
+    disp = metrics.displacement(r.final.nodes, r.relaxed.nodes)
+    types = node_types(r.final, s.node_tol)
+    rat = _length_block(final_lengths, s.tol)
+    rat.update({
+        "lengths": r.targets.tolist(),
+        "labels": class_labels(r.targets.size),
+        "counts": counts.tolist(),
+        "max_length_error": check["max_length_error"],
+        "within_tolerance": check["within_tolerance"],
+        "out_of_tolerance": check["out_of_tolerance"],
+        "deviation_mean": float(r.deviation.mean()) if r.deviation.size else 0.0,
+        "deviation_max": float(r.deviation.max()) if r.deviation.size else 0.0,
+        "displacement_mean_abs_xyz": disp["mean_abs_xyz"],
+        "displacement_max": disp["max"],
+        "node_angle_min": q["angle_min"],
+        "node_angle_max": q["angle_max"],
+        "angle_violations": q["angle_violations"],
+        "inverted_cells": q["inverted_cells"],
+        "self_intersecting_cells": q["self_intersecting_cells"],
+        "outside_domain": q["outside_domain"],
+        "envelope_ok": q["ok"],
+        "converged": bool(r.rationalize_report.get("converged", False)),
+    })
+    relax_q = metrics.quality(r.relaxed, r.surface, s.angles)
+    relaxed = _length_block(metrics.strut_lengths(r.relaxed), s.tol)
+    relaxed.update({"node_angle_min": relax_q["angle_min"], "node_angle_max": relax_q["angle_max"],
+                    "converged": bool(r.relax_report.get("converged", s.relax == "none"))})
+    init_q = metrics.quality(r.initial, r.surface, s.angles)
+    initial = _length_block(metrics.strut_lengths(r.initial), s.tol)
+    initial.update({"node_angle_min": init_q["angle_min"], "node_angle_max": init_q["angle_max"]})
+    flags = []
+    if check["out_of_tolerance"]:
+        flags.append(f"{check['out_of_tolerance']} of {r.final.n_struts} struts miss the {s.tol:g} mm tolerance "
+                     f"(worst error {check['max_length_error']:.3f} mm)")
+    if not q["ok"]:
+        flags.append(f"quality envelope missed: {q['angle_violations']} nodes with angles outside "
+                     f"{s.angles[0]:g}-{s.angles[1]:g} deg, {q['inverted_cells']} inverted cells, "
+                     f"{q['self_intersecting_cells']} self-intersecting cells, {q['outside_domain']} nodes outside "
+                     "the domain")
+    summary = {
+        "hexframe": __version__,
+        "ok": check["ok"],
+        "flags": flags,
+        "surface": {"name": r.surface.name, "units": "mm", **_jsonable(r.source)},
+        "nodes": r.final.n_nodes,
+        "struts": r.final.n_struts,
+        "cells": r.final.n_cells,
+        "tolerance": s.tol,
+        "initial": initial,
+        "relaxed": relaxed,
+        "rationalized": rat,
+        "node_types": types["count"],
+        "node_types_by_degree": types["by_degree"],
+        "lengths_search": _jsonable(r.lengths_search),
+        "settings": s.to_dict(),
+        "timings_s": {k: round(v, 4) for k, v in r.timings.items()},
+    }
+    return _jsonable(summary)
