@@ -40,6 +40,7 @@ __all__ = [
     "resolve_settings",
     "to_mm",
     "surface_info",
+    "check_surface",
     "assess",
     "build_summary",
     "UNIT_SCALE",
@@ -236,12 +237,18 @@ def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
     """Degree, control net, domain, units, bounding box and principal curvature range of ``surface``.
 
     Principal curvatures come from the first (E, F, G) and second (L, M, N) fundamental forms on a
-    ``samples x samples`` grid: K = (LN - M^2)/(EG - F^2), H = (EN - 2FM + GL)/(2(EG - F^2)),
+    ``samples x samples`` grid of cell midpoints (so that poles and other degenerate edges are not sampled):
+    K = (LN - M^2)/(EG - F^2), H = (EN - 2FM + GL)/(2(EG - F^2)),
     k1,2 = H +- sqrt(H^2 - K). Curvatures are in 1/units; radii in units.
     """
     (u0, u1), (v0, v1) = surface.domain
-    uu, vv = np.meshgrid(np.linspace(u0, u1, samples), np.linspace(v0, v1, samples), indexing="ij")
+    tu, tv = (np.linspace(a, b, samples + 1) for a, b in ((u0, u1), (v0, v1)))
+    uu, vv = np.meshgrid(0.5 * (tu[1:] + tu[:-1]), 0.5 * (tv[1:] + tv[:-1]), indexing="ij")
     S, Su, Sv, Suu, Suv, Svv = surface.derivatives(uu.ravel(), vv.ravel())
+    corners = surface.evaluate(np.array([u0, u0, u1, u1, 0.5 * (u0 + u1)]), np.array([v0, v1, v0, v1, v0]))
+    ends = np.vstack([surface.evaluate(tu, np.full_like(tu, v0)), surface.evaluate(tu, np.full_like(tu, v1)),
+                      surface.evaluate(np.full_like(tv, u0), tv), surface.evaluate(np.full_like(tv, u1), tv),
+                      corners, S])
     n = np.cross(Su, Sv)
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-12 * max(1.0, float(np.max(norm)))
@@ -255,7 +262,7 @@ def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
     k1, k2 = H + disc, H - disc
     kmax = np.maximum(np.abs(k1), np.abs(k2))
     cps = surface.control_points.reshape(-1, 3)
-    lo, hi = S.min(axis=0), S.max(axis=0)
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
     return {
         "name": surface.name,
         "units": surface.units,
@@ -274,6 +281,39 @@ def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
         "gaussian_range": [float(K.min()), float(K.max())] if K.size else [math.nan, math.nan],
         "min_radius": float(1.0 / kmax.max()) if kmax.size and kmax.max() > 0 else math.inf,
     }
+
+
+def check_surface(surface: NurbsSurface, samples: int = 65) -> None:
+    """Refuse surfaces a honeycomb cannot be laid on: an edge collapsed to a point (a pole, e.g. of a full sphere
+    or a revolved surface touching its axis) or a closed surface (opposite edges coincide, e.g. a full cylinder),
+    which would give zero-length struts or duplicate nodes on the seam.
+
+    Raises
+    ------
+    SurfaceError
+        Naming the edge; the advice is to trim or split the surface into an open patch.
+    """
+    (u0, u1), (v0, v1) = surface.domain
+    tu, tv = np.linspace(u0, u1, samples), np.linspace(v0, v1, samples)
+    edges = {
+        f"v = {v0:g}": surface.evaluate(tu, np.full_like(tu, v0)),
+        f"v = {v1:g}": surface.evaluate(tu, np.full_like(tu, v1)),
+        f"u = {u0:g}": surface.evaluate(np.full_like(tv, u0), tv),
+        f"u = {u1:g}": surface.evaluate(np.full_like(tv, u1), tv),
+    }
+    pts = np.vstack(list(edges.values()))
+    size = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    eps = 1e-6 * max(size, 1e-300)
+    name = surface.name or "surface"
+    for edge, p in edges.items():
+        if float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) <= eps:
+            raise SurfaceError(f"{name}: the edge {edge} collapses to a point (a pole); trim the surface to an "
+                               "open patch without poles")
+    keys = list(edges)
+    for a, b, axis in ((0, 1, "v"), (2, 3, "u")):
+        if float(np.abs(edges[keys[a]] - edges[keys[b]]).max()) <= eps:
+            raise SurfaceError(f"{name}: the surface is closed in {axis} (edges {keys[a]} and {keys[b]} coincide); "
+                               "split it into open patches")
 
 
 def _estimate_nodes(surface: NurbsSurface, s: Settings) -> int:
@@ -508,6 +548,7 @@ def run(surface: str | NurbsSurface, settings: Settings | None = None, *, surfac
     loaded = load_surface(surface, name=surface_name, index=surface_index)
     source_units = loaded.units
     srf, scale = to_mm(loaded)
+    check_surface(srf)
     s = resolve_settings(srf, settings)
     timings["load"] = time.perf_counter() - t0
 
