@@ -1,0 +1,265 @@
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+import hexframe as hf
+from hexframe.cli import main
+from hexframe.export import FILES
+from hexframe.surface import examples
+from hexframe.surface.io import save_surface, write_3dm
+
+SMALL = ["--num", "20"]
+
+
+def _run(capsys, *argv):
+    rc = main(list(argv))
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def _summary(folder):
+    return json.loads((folder / "summary.json").read_text())
+
+
+def _roof_m(path):
+    """A 36 m x 18 m gently curved roof defined in metres."""
+    cps = [[[0, 0, 0], [0, 9, 0.9], [0, 18, 0]], [[12, 0, 1.2], [12, 9, 2.4], [12, 18, 1.2]],
+           [[24, 0, 1.2], [24, 9, 2.4], [24, 18, 1.2]], [[36, 0, 0], [36, 9, 0.9], [36, 18, 0]]]
+    d = {"type": "nurbs_surface", "units": "m", "name": "roof", "degree": [2, 2],
+         "knots": [[0, 0, 0, 0.5, 1, 1, 1], [0, 0, 0, 1, 1, 1]], "control_points": cps}
+    path.write_text(json.dumps(d))
+    return path
+
+
+def test_run_writes_every_output_and_reports(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc, stdout, stderr = _run(capsys, "run", *SMALL, "--out", str(out))
+    s = _summary(out)
+    assert rc == (0 if s["ok"] else 1)
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+    assert f"outputs                 {out.resolve()}" in stdout
+    assert "nodes / struts / cells" in stdout and f"{s['nodes']} / {s['struts']} / {s['cells']}" in stdout
+    assert "Traceback" not in stderr and "\r" not in stderr  # no progress bars when stderr is not a terminal
+    assert stderr == ("" if s["ok"] else f"hexframe: warning: {'; '.join(s['flags'])}\n")
+    assert s["settings"]["layout"] == "thesis" and s["settings"]["num"] == 20
+    assert s["settings"]["relax"] == "equalize" and s["settings"]["boundary"] == "slide"
+    assert len(s["rationalized"]["lengths"]) == 3
+
+
+def test_json_and_quiet(tmp_path, capsys):
+    rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(tmp_path / "a"), "--json")
+    assert json.loads(stdout) == _summary(tmp_path / "a")
+    rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(tmp_path / "b"), "--quiet")
+    assert stdout == "" and rc in (0, 1)
+
+
+def test_version_help_and_unknown_command(capsys):
+    assert _run(capsys, "--version")[1].strip() == f"hexframe {hf.__version__}"
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--version"])
+    assert exc.value.code == 0
+    rc, out, _ = _run(capsys)
+    assert rc == 2 and "run" in out and "report" in out
+    rc, _, err = _run(capsys, "frobnicate")
+    assert rc == 2 and err.count("\n") == 1 and "unknown command 'frobnicate'" in err
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    for opt in ("--cells", "--strut-length", "--layout", "--num", "--relax", "--boundary", "--lengths", "--cluster",
+                "--method", "--tol", "--angles", "--out", "--force", "--quiet", "--json", "--surface-name"):
+        assert opt in text
+
+
+def test_the_real_default_writes_the_thesis_showcase(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, stdout, _ = _run(capsys, "run")
+    s = _summary(tmp_path / "thesis-hexframe")
+    assert rc == (0 if s["ok"] else 1)
+    assert (s["nodes"], s["struts"]) == (1152, 1657)
+    assert s["initial"]["variations"] == hf.metrics.variations(
+        hf.metrics.strut_lengths(hf.tessellate(hf.load_surface("thesis"), layout="thesis", num=50)), 0.1)
+    assert s["settings"]["lengths"] == 3 and s["settings"]["tol"] == 0.1
+
+
+def test_hex_plane_auto_lengths_within_tolerance(tmp_path, capsys):
+    src = save_surface(examples.plane((3000.0, 2000.0)), tmp_path / "plane.json")
+    out = tmp_path / "out"
+    rc, _, _ = _run(capsys, "run", str(src), "--cells", "6", "8", "--lengths", "auto", "--out", str(out))
+    s = _summary(out)
+    assert rc == 0 and s["ok"]
+    k = len(s["rationalized"]["lengths"])
+    assert 1 <= k <= s["relaxed"]["variations"]
+    assert s["rationalized"]["max_length_error"] <= 0.1
+    tried = {e["lengths"]: e["ok"] for e in s["lengths_search"]}
+    assert tried[k] and all(not ok for kk, ok in tried.items() if kk < k)
+    assert k == 1 or tried.get(k - 1) is False  # the fewest: K - 1 was tried and failed
+
+
+def test_3dm_input_written_by_hexframe(tmp_path, capsys):
+    src = write_3dm(examples.hypar(), tmp_path / "hypar.3dm")
+    out = tmp_path / "out"
+    rc, _, _ = _run(capsys, "run", str(src), "--cells", "6", "8", "--out", str(out))
+    s = _summary(out)
+    assert rc == (0 if s["ok"] else 1)
+    assert s["settings"]["layout"] == "hex" and s["settings"]["cells"] == [6, 8]
+    assert s["surface"]["source"] == str(src)
+    frame, _ = hf.load_frame(out / "frame.json")
+    assert frame.n_struts == s["struts"]
+
+
+def test_3dm_written_by_another_program_in_metres(tmp_path, capsys):
+    rhino3dm = pytest.importorskip("rhino3dm")
+    model = rhino3dm.File3dm()
+    model.Settings.ModelUnitSystem = rhino3dm.UnitSystem.Meters
+    model.Objects.AddSurface(rhino3dm.PlaneSurface(rhino3dm.Plane.WorldXY(), rhino3dm.Interval(0, 4),
+                                                   rhino3dm.Interval(0, 3)), rhino3dm.ObjectAttributes())
+    s = rhino3dm.NurbsSurface.Create(3, False, 3, 3, 4, 5)
+    for kl, n in ((s.KnotsU, 4), (s.KnotsV, 5)):
+        for i, x in enumerate([0.0, 0.0] + [i / (n - 2) for i in range(1, n - 2)] + [1.0, 1.0]):
+            kl[i] = x
+    for i in range(4):
+        for j in range(5):
+            s.Points[i, j] = rhino3dm.Point4d(8.0 * i, 6.0 * j, 1.2 * math.sin(i / 3 * math.pi) * (1 + 0.1 * j), 1.0)
+    attrs = rhino3dm.ObjectAttributes()
+    attrs.Name = "roof"
+    model.Objects.AddBrep(rhino3dm.Brep.CreateFromSurface(s), attrs)
+    path = tmp_path / "other.3dm"
+    assert model.Write(str(path), 7)
+    out = tmp_path / "out"
+    rc, _, _ = _run(capsys, "run", str(path), "--surface-name", "roof", "--cells", "5", "5", "--out", str(out))
+    summ = _summary(out)
+    assert rc == (0 if summ["ok"] else 1)
+    assert summ["surface"]["name"] == "roof" and summ["surface"]["source_units"] == "m"
+    assert summ["surface"]["scale_to_mm"] == 1000.0
+    frame, _ = hf.load_frame(out / "frame.json")
+    assert 20_000 < np.ptp(frame.nodes[:, 0]) <= 24_000 + 1e-6  # 24 m wide, in mm
+    out2 = tmp_path / "plane"
+    rc, _, _ = _run(capsys, "run", str(path), "--surface-index", "0", "--cells", "3", "3", "--out", str(out2))
+    assert rc == 0 and _summary(out2)["rationalized"]["max_length_error"] <= 0.1
+
+
+def test_json_roof_in_metres_is_converted_to_mm(tmp_path, capsys):
+    src = _roof_m(tmp_path / "roof.json")
+    out = tmp_path / "out"
+    rc, stdout, _ = _run(capsys, "run", str(src), "--strut-length", "1500", "--out", str(out))
+    s = _summary(out)
+    assert rc == (0 if s["ok"] else 1)
+    assert s["surface"]["source_units"] == "m" and s["surface"]["scale_to_mm"] == 1000.0
+    assert "scaled x1000 to mm" in stdout
+    assert 1200 < s["initial"]["mean"] < 1800  # the strut length is in mm
+    frame, _ = hf.load_frame(out / "frame.json")
+    np.testing.assert_allclose(np.ptp(frame.nodes, axis=0)[:2], [36_000, 18_000], rtol=0.05)
+    assert s["tolerance"] == 0.1  # tolerances stay in mm
+
+
+def test_report_reproduces_the_files(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc1, _, _ = _run(capsys, "run", *SMALL, "--out", str(out))
+    again = tmp_path / "again"
+    rc2, stdout, _ = _run(capsys, "report", str(out / "frame.json"), "--out", str(again))
+    assert rc1 == rc2 and "outputs" in stdout
+    assert sorted(p.name for p in again.iterdir()) == sorted(FILES)
+    for name in ("summary.json", "frame.json", "struts.csv", "nodes.csv", "cutlist.csv", "node_types.csv",
+                 "node_schedule.csv", "plan.svg"):
+        assert (again / name).read_bytes() == (out / name).read_bytes(), name
+    with open(again / "cutlist.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 3
+
+
+def test_force_replaces_an_existing_folder(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("old")
+    rc, _, err = _run(capsys, "run", *SMALL, "--out", str(out))
+    assert rc == 2 and "already exists" in err and (out / "old.txt").exists()
+    rc, _, _ = _run(capsys, "run", *SMALL, "--out", str(out), "--force")
+    assert rc in (0, 1) and not (out / "old.txt").exists() and (out / "summary.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_info_curvature_of_a_sphere_patch(tmp_path, capsys):
+    src = save_surface(examples.sphere(1000.0, (60.0, 60.0)), tmp_path / "sphere.json")
+    rc, out, _ = _run(capsys, "info", str(src), "--json")
+    info = json.loads(out)
+    assert rc == 0
+    np.testing.assert_allclose(np.abs(info["k1_range"] + info["k2_range"]), 1e-3, rtol=1e-6)
+    np.testing.assert_allclose(info["min_radius"], 1000.0, rtol=1e-6)
+    np.testing.assert_allclose(info["gaussian_range"], [1e-6, 1e-6], rtol=1e-6)
+    assert info["degree"] == [2, 2] and info["units"] == "mm" and info["rational"]
+    rc, out, _ = _run(capsys, "info", "thesis")
+    assert rc == 0 and "control net         6 x 6" in out and "curvature k1" in out
+    rc, out, _ = _run(capsys, "examples")
+    assert rc == 0 and [line.split()[0] for line in out.splitlines()] == list(hf.EXAMPLES)
+
+
+def _bad_files(tmp_path):
+    (tmp_path / "broken.json").write_text('{"type": "nurbs_surface", "degree": [2, 2')
+    (tmp_path / "empty.json").write_text("")
+    (tmp_path / "wrong.json").write_text('{"type": "nurbs_surface", "degree": [2, 2], "knots": [[0, 1], [0, 1]]}')
+    (tmp_path / "garbage.3dm").write_bytes(b"\x00\x01not rhino" * 50)
+    (tmp_path / "folder.json").mkdir()
+    d = hf.surface.io.surface_to_dict(examples.plane())
+    d["units"] = "furlong"
+    (tmp_path / "furlong.json").write_text(json.dumps(d))
+    save_surface(examples.sphere(1000.0, (180.0, 180.0)), tmp_path / "hemisphere.json")
+    save_surface(examples.cylinder(1000.0, 360.0), tmp_path / "tube.json")
+    write_3dm(examples.hypar(), tmp_path / "one.3dm")
+    (tmp_path / "notframe.json").write_text('{"format": "nope"}')
+
+
+BAD = [
+    (["run", "nosuch.json"], "nosuch.json: no such file"),
+    (["run", "nosuchname"], "unknown surface 'nosuchname'"),
+    (["run", "{d}/broken.json"], "not valid JSON"),
+    (["run", "{d}/empty.json"], "empty"),
+    (["run", "{d}/wrong.json"], "wrong.json"),
+    (["run", "{d}/garbage.3dm"], "not a readable Rhino .3dm file"),
+    (["run", "{d}/folder.json"], "is a folder"),
+    (["run", "{d}/furlong.json"], "unknown units 'furlong'"),
+    (["run", "{d}/hemisphere.json"], "collapses to a point (a pole)"),
+    (["run", "{d}/tube.json"], "the surface is closed in"),
+    (["run", "{d}/one.3dm", "--surface-name", "nope"], "no surface named 'nope'"),
+    (["run", "{d}/one.3dm", "--surface-index", "4"], "surface index 4 out of range"),
+    (["run", "--lengths", "0"], "--lengths: expected a positive whole number or 'auto', got '0'"),
+    (["run", "--lengths", "three"], "--lengths: expected a positive whole number or 'auto', got 'three'"),
+    (["run", "--tol", "-0.1"], "--tol: expected a positive number, got '-0.1'"),
+    (["run", "--tol", "0"], "--tol: expected a positive number, got '0'"),
+    (["run", "--tol", "nan"], "--tol: expected a positive number"),
+    (["run", "--cells", "0", "4"], "--cells: expected a positive whole number, got '0'"),
+    (["run", "--cells", "-2", "4"], "--cells: expected a positive whole number, got '-2'"),
+    (["run", "--cells", "4"], "--cells: expected 2 arguments"),
+    (["run", "--strut-length", "0"], "--strut-length: expected a positive number, got '0'"),
+    (["run", "--strut-length", "-5"], "--strut-length: expected a positive number"),
+    (["run", "--num", "0"], "--num: expected a positive whole number"),
+    (["run", "hypar", "--strut-length", "0.5"], "density"),
+    (["run", "--num", "100000"], "density"),
+    (["run", "--cells", "100000", "100000"], "density"),
+    (["run", "--layout", "thesis", "--cells", "4", "4"], "layout thesis"),
+    (["run", "--cells", "4", "4", "--strut-length", "30"], "not allowed with argument"),
+    (["run", "--angles", "170", "60"], "angles: expected 0 <= min < max <= 180"),
+    (["run", "--relax", "magic"], "--relax: invalid choice: 'magic'"),
+    (["run", "--bogus"], "unrecognized arguments: --bogus"),
+    (["report", "{d}/notframe.json", "--out", "{out}"], "'format' must be"),
+    (["report", "{d}/nosuch.json", "--out", "{out}"], "no such file"),
+    (["info", "{d}/garbage.3dm"], "not a readable Rhino .3dm file"),
+]
+
+
+@pytest.mark.parametrize("argv,message", BAD, ids=[" ".join(a).replace("{d}/", "") for a, _ in BAD])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, argv, message):
+    _bad_files(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    out = tmp_path / "out"
+    argv = [a.format(d=tmp_path, out=out) for a in argv]
+    if argv[0] == "run":
+        argv += ["--out", str(out)]
+    rc, stdout, stderr = _run(capsys, *argv)
+    assert rc == 2
+    assert stderr.count("\n") == 1 and stderr.startswith("hexframe: error: "), stderr
+    assert message in stderr
+    assert "Traceback" not in stderr and stdout == ""
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary folder either
