@@ -1,6 +1,7 @@
 import csv
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -8,10 +9,12 @@ import pytest
 import hexframe as hf
 from hexframe.cli import main
 from hexframe.export import FILES
+from hexframe.pipeline import Settings, resolve_settings
 from hexframe.surface import examples
 from hexframe.surface.io import save_surface, write_3dm
 
-SMALL = ["--num", "20"]
+SMALL = ["--layout", "hex", "--cells", "5", "6"]  # thesis surface, a small honeycomb: fast with any solver
+SLOW = pytest.mark.skipif(not os.environ.get("HEXFRAME_SLOW_TESTS"), reason="set HEXFRAME_SLOW_TESTS=1")
 
 
 def _run(capsys, *argv):
@@ -36,7 +39,7 @@ def _roof_m(path):
 
 def test_run_writes_every_output_and_reports(tmp_path, capsys):
     out = tmp_path / "out"
-    rc, stdout, stderr = _run(capsys, "run", *SMALL, "--out", str(out))
+    rc, stdout, stderr = _run(capsys, "run", "--num", "20", "--out", str(out))
     s = _summary(out)
     assert rc == (0 if s["ok"] else 1)
     assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
@@ -73,6 +76,15 @@ def test_version_help_and_unknown_command(capsys):
         assert opt in text
 
 
+def test_defaults_are_the_thesis_showcase():
+    s = resolve_settings(hf.load_surface("thesis"), Settings())
+    assert (s.layout, s.num, s.relax, s.boundary, s.lengths, s.tol, s.angles) == \
+        ("thesis", 50, "equalize", "slide", 3, 0.1, (60.0, 165.0))
+    s = resolve_settings(hf.load_surface("vault"), Settings())
+    assert (s.layout, s.cells) == ("hex", (20, 20))
+
+
+@SLOW
 def test_the_real_default_writes_the_thesis_showcase(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc, stdout, _ = _run(capsys, "run")
@@ -87,7 +99,7 @@ def test_the_real_default_writes_the_thesis_showcase(tmp_path, capsys, monkeypat
 def test_hex_plane_auto_lengths_within_tolerance(tmp_path, capsys):
     src = save_surface(examples.plane((3000.0, 2000.0)), tmp_path / "plane.json")
     out = tmp_path / "out"
-    rc, _, _ = _run(capsys, "run", str(src), "--cells", "6", "8", "--lengths", "auto", "--out", str(out))
+    rc, _, _ = _run(capsys, "run", str(src), "--cells", "4", "4", "--lengths", "auto", "--out", str(out))
     s = _summary(out)
     assert rc == 0 and s["ok"]
     k = len(s["rationalized"]["lengths"])

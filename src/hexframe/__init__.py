@@ -25,11 +25,16 @@ from .tessellate import tessellate
 
 __version__ = "0.1.0"
 
+from . import export, fabricate, pipeline  # noqa: E402  (they read __version__)
+
 logging.getLogger("hexframe").addHandler(logging.NullHandler())
 
 __all__ = [
     "__version__",
     "metrics",
+    "pipeline",
+    "fabricate",
+    "export",
     "HexframeError",
     "SurfaceError",
     "SurfaceFormatError",

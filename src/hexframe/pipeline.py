@@ -682,11 +682,13 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
         "outside_domain": q["outside_domain"],
         "envelope_ok": q["ok"],
         "converged": bool(r.rationalize_report.get("converged", False)),
+        "reason": str(r.rationalize_report.get("reason", "")),
     })
     relax_q = metrics.quality(r.relaxed, r.surface, s.angles)
     relaxed = _length_block(metrics.strut_lengths(r.relaxed), s.tol)
     relaxed.update({"node_angle_min": relax_q["angle_min"], "node_angle_max": relax_q["angle_max"],
-                    "converged": bool(r.relax_report.get("converged", s.relax == "none"))})
+                    "converged": bool(r.relax_report.get("converged", s.relax == "none")),
+                    "reason": str(r.relax_report.get("reason", "not relaxed" if s.relax == "none" else ""))})
     init_q = metrics.quality(r.initial, r.surface, s.angles)
     initial = _length_block(metrics.strut_lengths(r.initial), s.tol)
     initial.update({"node_angle_min": init_q["angle_min"], "node_angle_max": init_q["angle_max"]})
