@@ -220,6 +220,17 @@ def _bad_files(tmp_path):
     save_surface(examples.cylinder(1000.0, 360.0), tmp_path / "tube.json")
     write_3dm(examples.hypar(), tmp_path / "one.3dm")
     (tmp_path / "notframe.json").write_text('{"format": "nope"}')
+    _near_pole_dome(tmp_path / "nearpole.3dm")
+
+
+def _near_pole_dome(path):
+    """A quarter dome revolved (by rhino3dm) from an arc ending 0.1 mm off the axis: a near-pole edge."""
+    r = pytest.importorskip("rhino3dm")
+    arc = r.Arc(r.Point3d(5000, 0, 0), r.Point3d(3535.5, 0, 3535.5), r.Point3d(0.1, 0, 5000))
+    rev = r.RevSurface.Create(arc.ToNurbsCurve(), r.Line(r.Point3d(0, 0, 0), r.Point3d(0, 0, 1)), 0.0, math.pi / 2)
+    model = r.File3dm()
+    model.Objects.AddSurface(rev, r.ObjectAttributes())
+    assert model.Write(str(path), 7)
 
 
 BAD = [
@@ -233,6 +244,7 @@ BAD = [
     (["run", "{d}/furlong.json"], "unknown units 'furlong'"),
     (["run", "{d}/hemisphere.json"], "collapses to a point (a pole)"),
     (["run", "{d}/tube.json"], "the surface is closed in"),
+    (["run", "{d}/nearpole.3dm"], "nearly collapses to a point"),
     (["run", "{d}/one.3dm", "--surface-name", "nope"], "no surface named 'nope'"),
     (["run", "{d}/one.3dm", "--surface-index", "4"], "surface index 4 out of range"),
     (["run", "--lengths", "0"], "--lengths: expected a positive whole number or 'auto', got '0'"),
@@ -275,3 +287,11 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, argv, messa
     assert "Traceback" not in stderr and stdout == ""
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary folder either
+
+
+def test_targets_sorted_and_equal_targets_one_class():
+    from hexframe.pipeline import _sorted_targets
+
+    t, a = _sorted_targets(np.array([50.0, 20.0, 50.0 + 1e-9, 30.0]), np.array([0, 1, 2, 3, 2]))
+    np.testing.assert_allclose(t, [20.0, 30.0, 50.0 + 5e-10], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(a, [2, 0, 2, 1, 2])

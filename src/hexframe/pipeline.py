@@ -284,9 +284,10 @@ def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
 
 
 def check_surface(surface: NurbsSurface, samples: int = 65) -> None:
-    """Refuse surfaces a honeycomb cannot be laid on: an edge collapsed to a point (a pole, e.g. of a full sphere
-    or a revolved surface touching its axis) or a closed surface (opposite edges coincide, e.g. a full cylinder),
-    which would give zero-length struts or duplicate nodes on the seam.
+    """Refuse surfaces a honeycomb cannot be laid on: an edge collapsed to a point, or shorter than 0.1 % of the
+    surface's size (a pole, e.g. of a full sphere or a revolved surface touching its axis), or a closed surface
+    (opposite edges coincide, e.g. a full cylinder): they would give (near) zero-length struts or duplicate nodes
+    on the seam.
 
     Raises
     ------
@@ -306,9 +307,11 @@ def check_surface(surface: NurbsSurface, samples: int = 65) -> None:
     eps = 1e-6 * max(size, 1e-300)
     name = surface.name or "surface"
     for edge, p in edges.items():
-        if float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) <= eps:
-            raise SurfaceError(f"{name}: the edge {edge} collapses to a point (a pole); trim the surface to an "
-                               "open patch without poles")
+        length = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+        if length <= 1e-3 * size:
+            what = "collapses to a point (a pole)" if length <= eps else \
+                f"nearly collapses to a point ({length:.3g} {surface.units} long, a pole)"
+            raise SurfaceError(f"{name}: the edge {edge} {what}; trim the surface to an open patch without poles")
     keys = list(edges)
     for a, b, axis in ((0, 1, "v"), (2, 3, "u")):
         if float(np.abs(edges[keys[a]] - edges[keys[b]]).max()) <= eps:
@@ -478,13 +481,21 @@ def _rationalize(frame: Frame, surface: NurbsSurface, s: Settings, k: int, callb
                        cluster=s.cluster, angles=s.angles, callback=callback)
 
 
+MERGE_TARGETS_MM = 1e-6  # targets closer than this are one stock length (far below any cutting tolerance)
+
+
 def _sorted_targets(targets: np.ndarray, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Targets in ascending order (class A is the shortest) and the assignment renumbered to match."""
+    """Targets in ascending order (class A is the shortest), equal targets (within :data:`MERGE_TARGETS_MM`)
+    merged into one class, and the assignment renumbered to match."""
     targets = np.asarray(targets, dtype=np.float64).reshape(-1)
     order = np.argsort(targets, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    return targets[order], rank[np.asarray(assignment, dtype=np.int64)]
+    t = targets[order]
+    new = np.concatenate([[True], np.diff(t) > MERGE_TARGETS_MM]) if t.size else np.zeros(0, bool)
+    cls = np.cumsum(new) - 1  # merged class of each sorted target
+    merged = np.bincount(cls, weights=t) / np.bincount(cls)
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = cls
+    return merged, rank[np.asarray(assignment, dtype=np.int64)]
 
 
 def assess(frame: Frame, surface: NurbsSurface, targets: np.ndarray, assignment: np.ndarray, tol: float,
@@ -514,7 +525,8 @@ def _attempt(relaxed, surface, s, k, callback):
     rat = _rationalize(relaxed, surface, s, k, callback)
     targets, assignment = _sorted_targets(rat.targets, rat.assignment)
     check = assess(rat.frame, surface, targets, assignment, s.tol, s.angles)
-    entry = {"lengths": int(k), "targets": int(targets.size), "ok": check["ok"],
+    entry = {"lengths": int(k), "targets": int(np.asarray(rat.targets).size), "distinct_targets": int(targets.size),
+             "ok": check["ok"],
              "max_length_error": check["max_length_error"], "within_tolerance": check["within_tolerance"],
              "envelope_ok": check["quality"]["ok"]}
     return rat, targets, assignment, check, entry
