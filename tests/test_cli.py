@@ -295,3 +295,15 @@ def test_targets_sorted_and_equal_targets_one_class():
     t, a = _sorted_targets(np.array([50.0, 20.0, 50.0 + 1e-9, 30.0]), np.array([0, 1, 2, 3, 2]))
     np.testing.assert_allclose(t, [20.0, 30.0, 50.0 + 5e-10], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(a, [2, 0, 2, 1, 2])
+
+
+def test_connectors_one_stl_per_node_type(tmp_path, capsys):
+    trimesh = pytest.importorskip("trimesh")
+    pytest.importorskip("manifold3d")
+    src = save_surface(examples.plane((600.0, 400.0)), tmp_path / "plane.json")
+    out = tmp_path / "out"
+    rc, _, _ = _run(capsys, "run", str(src), "--cells", "2", "2", "--connectors", "--out", str(out))
+    s = _summary(out)
+    stls = sorted((out / "connectors").iterdir())
+    assert rc in (0, 1) and len(stls) == s["node_types"]
+    assert all(trimesh.load(p).is_watertight for p in stls)

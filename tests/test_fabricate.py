@@ -123,3 +123,19 @@ def test_node_types_rejects_bad_tolerance():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(hf.SettingsError, match="node tolerance"):
             node_types(frame, tol=bad)
+
+
+def test_connector_mesh_is_a_watertight_hub_with_arms():
+    pytest.importorskip("trimesh")
+    pytest.importorskip("manifold3d")
+    from hexframe.fabricate import connector_mesh
+
+    mesh = connector_mesh(np.vstack([CHIRAL, [np.nan] * 3]), hub_radius=6.0, arm_radius=4.0, arm_length=25.0)
+    assert mesh.is_watertight and mesh.volume > 0
+    hub = 4.0 / 3.0 * np.pi * 6.0**3
+    arm = np.pi * 4.0**2 * 25.0
+    assert hub < mesh.volume < hub + 3 * arm  # the arms overlap the hub, so less than the plain sum
+    far = mesh.vertices[np.linalg.norm(mesh.vertices, axis=1) > 24.0]
+    ends = far / np.linalg.norm(far, axis=1, keepdims=True)
+    for d in CHIRAL:  # each arm ends along its strut direction
+        assert (ends @ d > 0.97).any()

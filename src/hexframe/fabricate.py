@@ -16,10 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from . import metrics
-from .errors import SettingsError
+from .errors import MissingDependencyError, SettingsError
 from .frame import Frame
 
-__all__ = ["class_labels", "cut_list", "node_schedule", "node_types"]
+__all__ = ["class_labels", "cut_list", "node_schedule", "node_types", "connector_mesh"]
 
 
 def class_labels(k: int) -> list[str]:
@@ -169,3 +169,36 @@ def node_types(frame: Frame, tol: float = 0.5) -> dict:
     for t in types:
         by_degree[str(t["degree"])] = by_degree.get(str(t["degree"]), 0) + 1
     return {"labels": labels, "count": len(types), "by_degree": by_degree, "types": types, "tolerance": tol}
+
+
+def connector_mesh(directions: np.ndarray, hub_radius: float, arm_radius: float, arm_length: float):
+    """An illustrative connector solid: a spherical hub and one cylindrical arm along each strut direction,
+    united into one watertight mesh (trimesh with the manifold3d boolean engine). Sizing the real connector is
+    the engineer's job; this is for visual checks and 3D-printed models.
+
+    Parameters
+    ----------
+    directions : (k, 3) float, unit vectors from the node along its struts (NaN rows ignored)
+    hub_radius, arm_radius, arm_length : float, mm
+
+    Returns
+    -------
+    trimesh.Trimesh, centred on the node at the origin, mm
+
+    Raises
+    ------
+    MissingDependencyError
+        trimesh or manifold3d missing.
+    """
+    try:
+        import manifold3d  # noqa: F401  (the boolean engine trimesh uses)
+        import trimesh
+        from trimesh.creation import cylinder, icosphere
+    except ImportError:
+        raise MissingDependencyError("connector solids need trimesh and manifold3d: pip install 'hexframe[solids]'") \
+            from None
+    d = np.asarray(directions, dtype=np.float64)
+    d = d[np.isfinite(d).all(axis=1)]
+    parts = [icosphere(subdivisions=2, radius=hub_radius)]
+    parts += [cylinder(radius=arm_radius, segment=[np.zeros(3), v * arm_length], sections=24) for v in d]
+    return trimesh.boolean.union(parts, engine="manifold")

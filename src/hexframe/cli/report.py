@@ -21,6 +21,8 @@ def main(argv: list[str]) -> int:
     p.add_argument("frame", metavar="FRAME.json", help="a frame.json from an output folder")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--connectors", action="store_true",
+                   help="also write one illustrative connector STL per node type (connectors/, ~0.07 s per type)")
     p.add_argument("--quiet", action="store_true", help="no progress bars and no closing table")
     p.add_argument("--json", action="store_true", help="print summary.json on stdout instead of the table")
     a = p.parse_args(argv)
@@ -30,7 +32,8 @@ def main(argv: list[str]) -> int:
         check_target(out, a.force)
         _, doc = load_frame(a.frame)
         result = RunResult.from_dict(doc, where=str(a.frame))
-        folder = write_all(result, out, force=a.force, progress=progress.files(len(FILES)))
+        folder = write_all(result, out, force=a.force, progress=progress.files(len(FILES) + a.connectors),
+                           connectors=a.connectors)
     except HexframeError as exc:
         return fail(str(exc))
     except OSError as exc:

@@ -53,6 +53,8 @@ def parser() -> Parser:
     g = p.add_argument_group("output")
     g.add_argument("--out", metavar="DIR", help="output folder (default: SURFACE-hexframe)")
     g.add_argument("--force", action="store_true", help="replace an existing output folder")
+    g.add_argument("--connectors", action="store_true",
+                   help="also write one illustrative connector STL per node type (connectors/, ~0.07 s per type)")
     g.add_argument("--quiet", action="store_true", help="no progress bars and no closing table")
     g.add_argument("--json", action="store_true", help="print summary.json on stdout instead of the table")
     p.add_argument("--version", action="version", version=f"hexframe {__version__}")
@@ -70,7 +72,8 @@ def main(argv: list[str]) -> int:
         check_target(out, a.force)
         result = run(a.surface, settings, surface_name=a.surface_name, surface_index=a.surface_index,
                      progress=progress)
-        folder = write_all(result, out, force=a.force, progress=progress.files(len(FILES)))
+        folder = write_all(result, out, force=a.force, progress=progress.files(len(FILES) + a.connectors),
+                           connectors=a.connectors)
     except HexframeError as exc:
         return fail(str(exc))
     except OSError as exc:

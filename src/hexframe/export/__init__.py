@@ -28,8 +28,10 @@ from .dxf import write_dxf
 from .html import render_html, write_html
 from .plots import plan_figure, save_png, save_svg, svg_text
 from .rhino import write_3dm
+from .solids import CONNECTOR_FOLDER, write_connectors
 
-__all__ = ["write_all", "write_files", "check_target", "FILES", "Tables", "tables", "render_html"]
+__all__ = ["write_all", "write_files", "check_target", "FILES", "CONNECTOR_FOLDER", "Tables", "tables",
+           "render_html"]
 
 FILES = ("summary.json", "frame.json", "struts.csv", "nodes.csv", "cutlist.csv", "node_types.csv",
          "node_schedule.csv", "frame.3dm", "plan.dxf", "plan.svg", "plan.png", "report.html")
@@ -50,8 +52,10 @@ def check_target(folder: str | os.PathLike, force: bool = False) -> Path:
     return folder
 
 
-def write_files(result: RunResult, folder: Path, progress: Callable[[str], None] | None = None) -> list[Path]:
-    """Write every file of :data:`FILES` into an existing ``folder`` (no atomicity; see :func:`write_all`)."""
+def write_files(result: RunResult, folder: Path, progress: Callable[[str], None] | None = None,
+                connectors: bool = False) -> list[Path]:
+    """Write every file of :data:`FILES` (and with ``connectors`` the :data:`CONNECTOR_FOLDER` of STL solids)
+    into an existing ``folder`` (no atomicity; see :func:`write_all`)."""
     t = tables(result)
     say = progress if progress is not None else (lambda name: None)
     out = []
@@ -73,11 +77,13 @@ def write_files(result: RunResult, folder: Path, progress: Callable[[str], None]
     step("plan.svg", save_svg, fig)
     step("plan.png", save_png, fig)
     step("report.html", write_html, result, t, svg_text(fig))
+    if connectors:
+        step(CONNECTOR_FOLDER, write_connectors, result, t)
     return out
 
 
 def write_all(result: RunResult, folder: str | os.PathLike, *, force: bool = False,
-              progress: Callable[[str], None] | None = None) -> Path:
+              progress: Callable[[str], None] | None = None, connectors: bool = False) -> Path:
     """Write the output folder atomically; returns its path.
 
     Parameters
@@ -89,6 +95,8 @@ def write_all(result: RunResult, folder: str | os.PathLike, *, force: bool = Fal
         Replace an existing folder (only once the new one is complete).
     progress : callable(file name), optional
         Called before each file is written.
+    connectors : bool
+        Also write one connector STL per node type into ``folder/connectors`` (needs trimesh + manifold3d).
 
     Raises
     ------
@@ -102,7 +110,7 @@ def write_all(result: RunResult, folder: str | os.PathLike, *, force: bool = Fal
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
-        write_files(result, tmp, progress)
+        write_files(result, tmp, progress, connectors)
         if folder.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".old", dir=folder.parent))
             os.replace(folder, old / folder.name)
