@@ -13,7 +13,7 @@ from hexframe.pipeline import Settings, resolve_settings
 from hexframe.surface import examples
 from hexframe.surface.io import save_surface, write_3dm
 
-SMALL = ["--layout", "hex", "--cells", "5", "6"]  # thesis surface, a small honeycomb: fast with any solver
+SMALL = ["--layout", "hex", "--cells", "3", "4"]  # thesis surface, a small honeycomb: fast with any solver
 SLOW = pytest.mark.skipif(not os.environ.get("HEXFRAME_SLOW_TESTS"), reason="set HEXFRAME_SLOW_TESTS=1")
 
 
@@ -39,7 +39,7 @@ def _roof_m(path):
 
 def test_run_writes_every_output_and_reports(tmp_path, capsys):
     out = tmp_path / "out"
-    rc, stdout, stderr = _run(capsys, "run", "--num", "20", "--out", str(out))
+    rc, stdout, stderr = _run(capsys, "run", "--num", "12", "--out", str(out))
     s = _summary(out)
     assert rc == (0 if s["ok"] else 1)
     assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
@@ -47,16 +47,14 @@ def test_run_writes_every_output_and_reports(tmp_path, capsys):
     assert "nodes / struts / cells" in stdout and f"{s['nodes']} / {s['struts']} / {s['cells']}" in stdout
     assert "Traceback" not in stderr and "\r" not in stderr  # no progress bars when stderr is not a terminal
     assert stderr == ("" if s["ok"] else f"hexframe: warning: {'; '.join(s['flags'])}\n")
-    assert s["settings"]["layout"] == "thesis" and s["settings"]["num"] == 20
+    assert s["settings"]["layout"] == "thesis" and s["settings"]["num"] == 12
     assert s["settings"]["relax"] == "equalize" and s["settings"]["boundary"] == "slide"
     assert len(s["rationalized"]["lengths"]) == 3
 
 
-def test_json_and_quiet(tmp_path, capsys):
-    rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(tmp_path / "a"), "--json")
-    assert json.loads(stdout) == _summary(tmp_path / "a")
-    rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(tmp_path / "b"), "--quiet")
-    assert stdout == "" and rc in (0, 1)
+def test_json_summary_on_stdout(tmp_path, capsys):
+    rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(tmp_path / "a"), "--json", "--quiet")
+    assert json.loads(stdout) == _summary(tmp_path / "a") and rc in (0, 1)
 
 
 def test_version_help_and_unknown_command(capsys):
@@ -187,8 +185,9 @@ def test_force_replaces_an_existing_folder(tmp_path, capsys):
     (out / "old.txt").write_text("old")
     rc, _, err = _run(capsys, "run", *SMALL, "--out", str(out))
     assert rc == 2 and "already exists" in err and (out / "old.txt").exists()
-    rc, _, _ = _run(capsys, "run", *SMALL, "--out", str(out), "--force")
+    rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(out), "--force", "--quiet")
     assert rc in (0, 1) and not (out / "old.txt").exists() and (out / "summary.json").exists()
+    assert stdout == ""  # --quiet: no closing table
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 

@@ -13,7 +13,7 @@ from hexframe.pipeline import RunResult, Settings, run
 
 @pytest.fixture(scope="module")
 def result():
-    return run("thesis", Settings(num=20, lengths=3))
+    return run("thesis", Settings(num=12, lengths=3))
 
 
 @pytest.fixture(scope="module")

@@ -74,7 +74,7 @@ def plan_figure(result: RunResult, t: Tables):
 def histogram_figure(result: RunResult, t: Tables):
     """Strut length histograms: initial, relaxed, rationalised (targets marked)."""
     Figure, _ = _mpl()
-    fig = Figure(figsize=(8.0, 6.5), dpi=120)
+    fig = Figure(figsize=(8.0, 6.0), dpi=100)
     data = (("initial (tessellated)", t.initial_lengths), ("relaxed", t.relaxed_lengths),
             ("rationalised", t.lengths))
     allv = np.concatenate([d for _, d in data])
@@ -96,7 +96,7 @@ def deviation_figure(result: RunResult):
     Figure, LineCollection = _mpl()
     f = result.final
     xy = f.nodes[:, :2]
-    fig = Figure(figsize=(8.0, 6.5), dpi=120)
+    fig = Figure(figsize=(8.0, 6.0), dpi=100)
     ax = fig.add_subplot()
     ax.add_collection(LineCollection(xy[f.struts], colors="#c8c8c8", linewidths=0.6))
     sc = ax.scatter(xy[:, 0], xy[:, 1], c=result.deviation, s=9, cmap="viridis", zorder=3)
@@ -119,9 +119,10 @@ def save_png(fig, path: Path) -> Path:
     return path
 
 
-def png_bytes(fig) -> bytes:
+def png_bytes(fig, tight: bool = False) -> bytes:
+    """PNG of ``fig``; ``tight`` crops to the drawn extent (one extra draw: only for figures with outside legends)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None}, bbox_inches="tight")
+    fig.savefig(buf, format="png", metadata={"Software": None}, bbox_inches="tight" if tight else None)
     return buf.getvalue()
 
 
