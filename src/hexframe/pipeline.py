@@ -525,6 +525,7 @@ def _attempt(relaxed, surface, s, k, callback):
     rat = _rationalize(relaxed, surface, s, k, callback)
     targets, assignment = _sorted_targets(rat.targets, rat.assignment)
     check = assess(rat.frame, surface, targets, assignment, s.tol, s.angles)
+    check["returned_targets"] = int(np.asarray(rat.targets).size)
     entry = {"lengths": int(k), "targets": int(np.asarray(rat.targets).size), "distinct_targets": int(targets.size),
              "ok": check["ok"],
              "max_length_error": check["max_length_error"], "within_tolerance": check["within_tolerance"],
@@ -678,6 +679,7 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
     rat.update({
         "lengths": r.targets.tolist(),
         "labels": class_labels(r.targets.size),
+        "merged_targets": int(check.get("returned_targets", r.targets.size) - r.targets.size),
         "counts": counts.tolist(),
         "max_length_error": check["max_length_error"],
         "within_tolerance": check["within_tolerance"],

@@ -120,6 +120,8 @@ def closing_table(summary: dict, folder) -> str:
                                                                           r["counts"][:shown], strict=True))
     if len(r["lengths"]) > shown:
         classes += f", ... ({len(r['lengths'])} classes: see cutlist.csv)"
+    if r.get("merged_targets"):
+        classes += f" ({r['merged_targets']} equal target(s) merged)"
     rows = [
         ("surface", f"{summary['surface']['name']} ({summary['surface']['source_units']}"
                     + (f", scaled x{summary['surface']['scale_to_mm']:g} to mm)" if summary['surface']['scale_to_mm']
