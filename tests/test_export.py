@@ -228,3 +228,16 @@ def test_write_all_is_atomic(result, tmp_path, monkeypatch):
     (tmp_path / "file").write_text("x")
     with pytest.raises(hf.SettingsError, match="not a folder"):
         export.write_all(result, tmp_path / "file", force=True)
+
+
+def test_html_lists_the_misses(result, out):
+    html = (out / "report.html").read_text()
+    r = result.summary["rationalized"]
+    if r["out_of_tolerance"]:
+        assert f"Struts outside &plusmn;{result.settings.tol:g} mm ({r['out_of_tolerance']:,})" in html
+    else:
+        assert "Struts outside" not in html
+    if r["angle_violations"]:
+        assert f"envelope ({r['angle_violations']:,})" in html
+    else:
+        assert "Nodes outside the" not in html

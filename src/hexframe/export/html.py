@@ -6,6 +6,8 @@ import base64
 import html
 from pathlib import Path
 
+import numpy as np
+
 from ..pipeline import RunResult
 from .data import Tables
 from .plots import deviation_figure, histogram_figure, png_bytes
@@ -54,6 +56,32 @@ def _num(x, digits: int = 2, unit: str = "") -> str:
     if x is None:
         return "n/a"
     return f"{x:,.{digits}f}{(' ' + unit) if unit else ''}"
+
+
+def _misses(result: RunResult, t: Tables, show: int = 20) -> str:
+    """Tables of the worst struts outside tolerance and the nodes outside the angle envelope (empty when none)."""
+    s = result.settings
+    out = []
+    bad = np.flatnonzero(np.abs(t.error) > s.tol * (1.0 + 1e-9))
+    if bad.size:
+        worst = bad[np.argsort(-np.abs(t.error[bad]), kind="stable")][:show]
+        rows = [[int(k), _e(t.strut_class[k]), _num(t.target[k], 3), _num(t.lengths[k], 3),
+                 f'<span class="bad">{t.error[k]:+.3f}</span>'] for k in worst]
+        out.append(f"<h2>Struts outside &plusmn;{s.tol:g} mm ({bad.size:,})</h2>"
+                   + _table(["strut", "class", "target (mm)", "length (mm)", "error (mm)"], rows)
+                   + ("<p>All of them are in struts.csv (error_mm).</p>" if bad.size > show else ""))
+    ang = t.schedule["angles"]
+    lo, hi = s.angles
+    off = np.where(np.isfinite(ang), np.maximum(lo - ang, ang - hi), -np.inf).max(axis=1)
+    nodes = np.flatnonzero(off > 0)
+    if nodes.size:
+        worst = nodes[np.argsort(-off[nodes], kind="stable")][:show]
+        rows = [[int(i), ", ".join(f"{a:.1f}" for a in ang[i]), f'<span class="bad">{off[i]:.1f}</span>']
+                for i in worst]
+        out.append(f"<h2>Nodes outside the {lo:g}&ndash;{hi:g}&deg; envelope ({nodes.size:,})</h2>"
+                   + _table(["node", "angles (deg)", "beyond the envelope (deg)"], rows)
+                   + ("<p>All node angles are in nodes.csv.</p>" if nodes.size > show else ""))
+    return "".join(out)
 
 
 def render_html(result: RunResult, t: Tables, plan_svg: str) -> str:
@@ -112,6 +140,7 @@ def render_html(result: RunResult, t: Tables, plan_svg: str) -> str:
                        for e in result.lengths_search]
         search = "<h2>Search for the fewest lengths</h2>" + _table(
             ["K", "success", "worst error (mm)", "within tolerance"], search_rows)
+    misses = _misses(result, t)
     hist = _img(histogram_figure(result, t), "strut length histograms")
     dev = _img(deviation_figure(result), "deviation map")
     return f"""<!DOCTYPE html>
@@ -122,6 +151,7 @@ def render_html(result: RunResult, t: Tables, plan_svg: str) -> str:
 &middot; all dimensions in millimetres &middot; hexframe {_e(sm['hexframe'])}</p>
 {status}
 <div class="cards">{cards_html}</div>
+{misses}
 <h2>Strut lengths by stage</h2>{stages}
 <figure>{hist}<figcaption>Strut lengths after tessellation, after relaxation and after rationalisation; dashed lines
 mark the target lengths.</figcaption></figure>
