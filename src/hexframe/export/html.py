@@ -84,6 +84,28 @@ def _misses(result: RunResult, t: Tables, show: int = 20) -> str:
     return "".join(out)
 
 
+def _settings_rows(result: RunResult) -> list[list[str]]:
+    s, src = result.settings, result.source
+    if s.layout == "thesis":
+        density = f"num {s.num}"
+    elif s.cells is not None:
+        density = f"{s.cells[0]} x {s.cells[1]} cells"
+    else:
+        density = f"mean strut length {s.strut_length:g} mm"
+    units = src.get("source_units", "mm")
+    scale = src.get("scale_to_mm", 1.0)
+    rows = [
+        ("surface", f"{src.get('source', '')} ({units}" + (f", scaled x{scale:g} to mm)" if scale != 1.0 else ")")),
+        ("layout", f"{s.layout}, {density}"),
+        ("relaxation", f"{s.relax}, boundary {s.boundary}"),
+        ("strut lengths", f"{s.lengths} ({s.cluster} clustering, {s.method} rationalisation)"),
+        ("length tolerance", f"&plusmn;{s.tol:g} mm"),
+        ("node angle envelope", f"{s.angles[0]:g}&ndash;{s.angles[1]:g}&deg;"),
+        ("node type tolerance", f"&plusmn;{s.node_tol:g}&deg;"),
+    ]
+    return [[_e(k), v if "&" in v else _e(v)] for k, v in rows]
+
+
 def render_html(result: RunResult, t: Tables, plan_svg: str) -> str:
     """The report page as a string; ``plan_svg`` is the plan figure's SVG markup."""
     s, sm = result.settings, result.summary
@@ -128,10 +150,7 @@ def render_html(result: RunResult, t: Tables, plan_svg: str) -> str:
     types = _table(["type", "struts", "nodes", "angles (deg)", "chirality", "example node"], type_rows)
     if more > 0:
         types += f"<p>&hellip; and {more:,} more types: see node_types.csv.</p>"
-    settings_rows = [[_e(k), _e(v)] for k, v in s.to_dict().items()]
-    settings_rows += [["surface source", _e(result.source.get("source", ""))],
-                      ["source units", _e(f"{result.source.get('source_units', 'mm')} (scaled x"
-                                          f"{result.source.get('scale_to_mm', 1.0):g} to mm)")]]
+    settings_rows = _settings_rows(result)
     timing_rows = [[_e(k), _num(v, 3, "s")] for k, v in sm["timings_s"].items()]
     search = ""
     if len(result.lengths_search) > 1:
