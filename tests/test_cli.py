@@ -264,6 +264,8 @@ BAD = [
     (["run", "--cells", "4", "4", "--strut-length", "30"], "not allowed with argument"),
     (["run", "--angles", "170", "60"], "angles: expected 0 <= min < max <= 180"),
     (["run", "--relax", "magic"], "--relax: invalid choice: 'magic'"),
+    (["run", "--cells", "4", "4", "--method", "thesis"], "method thesis: the seed's release works on the seed's grid"),
+    (["run", "--cells", "4", "4", "--relax", "thesis"], "relax thesis: the seed's D_R() rule works on the seed's"),
     (["run", "--bogus"], "unrecognized arguments: --bogus"),
     (["report", "{d}/notframe.json", "--out", "{out}"], "'format' must be"),
     (["report", "{d}/nosuch.json", "--out", "{out}"], "no such file"),

@@ -81,7 +81,9 @@ class Settings:
     strut_length : float or None, mm
         Hex layout: the wanted mean strut length.
     relax : {"equalize", "thesis", "none"}
+        "thesis" is the seed's rule, which keeps the boundary fixed whatever ``boundary`` says.
     boundary : {"fixed", "slide", "free"}
+        Boundary mode of the "equalize" relaxation and of the rationalisation.
     lengths : int >= 1 or "auto"
         Number of target lengths K.
     cluster : {"kmeans", "sort", "range", "cover"}
@@ -187,6 +189,12 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
             strut_length = _positive(strut_length, "strut length")
         else:
             cells = DEFAULT_HEX_CELLS
+    if s.method == "thesis" and layout != "thesis":
+        raise SettingsError("method thesis: the seed's release works on the seed's grid; use --layout thesis "
+                            "(or --method solve)")
+    if s.relax == "thesis" and layout != "thesis":
+        raise SettingsError("relax thesis: the seed's D_R() rule works on the seed's grid; use --layout thesis "
+                            "(or --relax equalize)")
     lengths = s.lengths
     if lengths != "auto":
         lengths = _whole(lengths, "lengths")
@@ -470,7 +478,8 @@ def _relax(frame: Frame, surface: NurbsSurface, s: Settings, callback) -> tuple[
         return frame, {"method": "none"}
     from .relax import relax
 
-    res = relax(frame, surface, method=s.relax, boundary=s.boundary, angles=s.angles, tol=s.tol, callback=callback)
+    boundary = "fixed" if s.relax == "thesis" else s.boundary  # the seed's D_R() rule keeps the boundary fixed
+    res = relax(frame, surface, method=s.relax, boundary=boundary, angles=s.angles, tol=s.tol, callback=callback)
     return res.frame, dict(res.report)
 
 
