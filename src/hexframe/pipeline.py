@@ -45,6 +45,7 @@ __all__ = [
     "build_summary",
     "UNIT_SCALE",
     "MAX_RUN_NODES",
+    "MERGE_TARGETS_MM",
     "RELAX_METHODS",
     "BOUNDARY_MODES",
     "CLUSTER_METHODS",
@@ -620,7 +621,7 @@ def run(surface: str | NurbsSurface, settings: Settings | None = None, *, surfac
         final=rat.frame,
         targets=targets,
         assignment=assignment,
-        deviation=np.asarray(rat.deviation, dtype=np.float64),
+        deviation=metrics.deviation(rat.frame.nodes, srf),  # measured here, not taken from the solver
         relax_report=_jsonable(relax_report),
         rationalize_report=_jsonable(dict(rat.report)),
         timings=timings,
