@@ -78,8 +78,11 @@ def test_defaults_are_the_thesis_showcase():
     s = resolve_settings(hf.load_surface("thesis"), Settings())
     assert (s.layout, s.num, s.relax, s.boundary, s.lengths, s.tol, s.angles) == \
         ("thesis", 50, "equalize", "slide", 3, 0.1, (60.0, 165.0))
-    s = resolve_settings(hf.load_surface("vault"), Settings())
-    assert (s.layout, s.cells) == ("hex", (20, 20))
+    vault = hf.load_surface("vault")
+    s = resolve_settings(vault, Settings())
+    assert s.layout == "hex" and s.cells is None
+    frame = hf.tessellate(vault, strut_length=s.strut_length)
+    assert 300 <= frame.n_cells <= 500  # about 400 regular cells
 
 
 @SLOW

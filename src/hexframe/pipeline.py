@@ -61,7 +61,7 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 CLUSTER_METHODS = ("kmeans", "sort", "range", "cover")
 SOLVE_METHODS = ("solve", "thesis")
 LAYOUTS = ("hex", "thesis")
-DEFAULT_HEX_CELLS = (20, 20)
+DEFAULT_HEX_CELLS = 400  # without a density, the hex layout aims at about this many regular hexagons
 DEFAULT_NUM = 50
 
 Progress = Callable[[str, str, Any], None]
@@ -78,9 +78,10 @@ class Settings:
     num : int or None
         Thesis-layout grid size (default 50).
     cells : (int, int) or None
-        Hex layout: cells across u and v (default (20, 20) when no ``strut_length``).
+        Hex layout: cells across u and v.
     strut_length : float or None, mm
-        Hex layout: the wanted mean strut length.
+        Hex layout: the wanted mean strut length. Without cells or strut_length, the length that gives about
+        400 regular hexagons on the surface (3 significant digits).
     relax : {"equalize", "thesis", "none"}
         "thesis" is the seed's rule, which keeps the boundary fixed whatever ``boundary`` says.
     boundary : {"fixed", "slide", "free"}
@@ -189,7 +190,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
         elif strut_length is not None:
             strut_length = _positive(strut_length, "strut length")
         else:
-            cells = DEFAULT_HEX_CELLS
+            strut_length = _default_strut_length(surface)
     if s.method == "thesis" and layout != "thesis":
         raise SettingsError("method thesis: the seed's release works on the seed's grid; use --layout thesis "
                             "(or --method solve)")
@@ -328,16 +329,30 @@ def check_surface(surface: NurbsSurface, samples: int = 65) -> None:
                                "split it into open patches")
 
 
+def _surface_area(surface: NurbsSurface, samples: int = 33) -> float:
+    """Area of the surface (midpoint rule on a ``samples x samples`` grid), units^2."""
+    (u0, u1), (v0, v1) = surface.domain
+    tu, tv = (np.linspace(a, b, samples + 1) for a, b in ((u0, u1), (v0, v1)))
+    uu, vv = np.meshgrid(0.5 * (tu[1:] + tu[:-1]), 0.5 * (tv[1:] + tv[:-1]), indexing="ij")
+    _, su, sv = surface.first_derivatives(uu.ravel(), vv.ravel())
+    return float(np.linalg.norm(np.cross(su, sv), axis=1).mean()) * (u1 - u0) * (v1 - v0)
+
+
+def _default_strut_length(surface: NurbsSurface) -> float:
+    """The strut length giving about :data:`DEFAULT_HEX_CELLS` regular hexagons (area 3 sqrt(3)/2 L^2 each),
+    rounded to 3 significant digits."""
+    length = math.sqrt(_surface_area(surface) / (DEFAULT_HEX_CELLS * 1.5 * math.sqrt(3.0)))
+    if not math.isfinite(length) or length <= 0:
+        raise SurfaceError(f"{surface.name or 'surface'}: has no area; cannot lay a honeycomb on it")
+    return float(f"{length:.3g}")
+
+
 def _estimate_nodes(surface: NurbsSurface, s: Settings) -> int:
     if s.layout == "thesis":
         return int(0.5 * s.num * s.num)
     if s.cells is not None:
         return (2 * s.cells[0] + 1) * (s.cells[1] + 1)
-    (u0, u1), (v0, v1) = surface.domain
-    uu, vv = np.meshgrid(np.linspace(u0, u1, 33), np.linspace(v0, v1, 33), indexing="ij")
-    _, su, sv = surface.first_derivatives(uu.ravel(), vv.ravel())
-    area = float(np.linalg.norm(np.cross(su, sv), axis=1).mean()) * (u1 - u0) * (v1 - v0)
-    return int(2.0 * area / (1.5 * math.sqrt(3.0) * s.strut_length**2)) + 1  # two nodes per hexagon
+    return int(2.0 * _surface_area(surface) / (1.5 * math.sqrt(3.0) * s.strut_length**2)) + 1  # 2 nodes per cell
 
 
 # ---------------------------------------------------------------------- result

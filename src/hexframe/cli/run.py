@@ -33,8 +33,9 @@ def parser() -> Parser:
     g.add_argument("--num", type=positive_int, metavar="N", help="thesis-layout grid size (default 50)")
     d = g.add_mutually_exclusive_group()
     d.add_argument("--cells", type=positive_int, nargs=2, metavar=("NU", "NV"),
-                   help="hex layout: cells across u and v (default 20 20)")
-    d.add_argument("--strut-length", type=positive_float, metavar="L", help="hex layout: mean strut length, mm")
+                   help="hex layout: cells across u and v")
+    d.add_argument("--strut-length", type=positive_float, metavar="L",
+                   help="hex layout: mean strut length, mm (default: about 400 regular cells)")
     g = p.add_argument_group("relaxation and rationalisation")
     g.add_argument("--relax", choices=RELAX_METHODS, default="equalize", help="relaxation (default equalize)")
     g.add_argument("--boundary", choices=BOUNDARY_MODES, default="slide",
