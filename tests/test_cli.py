@@ -203,6 +203,10 @@ def test_info_curvature_of_a_sphere_patch(tmp_path, capsys):
     np.testing.assert_allclose(info["min_radius"], 1000.0, rtol=1e-6)
     np.testing.assert_allclose(info["gaussian_range"], [1e-6, 1e-6], rtol=1e-6)
     assert info["degree"] == [2, 2] and info["units"] == "mm" and info["rational"]
+    src = save_surface(examples.plane((3000.0, 2000.0)), tmp_path / "plane.json")
+    rc, out, _ = _run(capsys, "info", str(src), "--json")
+    np.testing.assert_allclose(json.loads(out)["area"], 6e6, rtol=1e-12)
+    np.testing.assert_allclose(json.loads(out)["bbox_size"], [3000.0, 2000.0, 0.0], atol=1e-9)
     rc, out, _ = _run(capsys, "info", "thesis")
     assert rc == 0 and "control net         6 x 6" in out and "curvature k1" in out
     rc, out, _ = _run(capsys, "examples")

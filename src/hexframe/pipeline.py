@@ -244,7 +244,7 @@ def to_mm(surface: NurbsSurface) -> tuple[NurbsSurface, float]:
 
 
 def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
-    """Degree, control net, domain, units, bounding box and principal curvature range of ``surface``.
+    """Degree, control net, domain, units, bounding box, area and principal curvature range of ``surface``.
 
     Principal curvatures come from the first (E, F, G) and second (L, M, N) fundamental forms on a
     ``samples x samples`` grid of cell midpoints (so that poles and other degenerate edges are not sampled):
@@ -290,6 +290,7 @@ def surface_info(surface: NurbsSurface, samples: int = 41) -> dict[str, Any]:
         "k2_range": [float(k2.min()), float(k2.max())] if k2.size else [math.nan, math.nan],
         "gaussian_range": [float(K.min()), float(K.max())] if K.size else [math.nan, math.nan],
         "min_radius": float(1.0 / kmax.max()) if kmax.size and kmax.max() > 0 else math.inf,
+        "area": _surface_area(surface),
     }
 
 

@@ -42,6 +42,7 @@ def main(argv: list[str]) -> int:
         ("domain", f"u [{u0:g}, {u1:g}]  v [{v0:g}, {v1:g}]"),
         ("units", u),
         ("bounding box", f"{sx:.4g} x {sy:.4g} x {sz:.4g} {u}"),
+        ("area", f"{info['area']:.4g} {u}^2"),
         ("curvature k1", rng("k1_range")),
         ("curvature k2", rng("k2_range")),
         ("Gaussian curvature", f"{info['gaussian_range'][0]:.4g} .. {info['gaussian_range'][1]:.4g} 1/{u}^2"),
