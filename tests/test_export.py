@@ -157,6 +157,7 @@ def test_3dm_layers_names_counts_coordinates(result, out):
 def test_dxf_plan(result, out):
     ezdxf = pytest.importorskip("ezdxf")
     doc = ezdxf.readfile(out / "plan.dxf")
+    assert doc.units == ezdxf.units.MM
     msp = doc.modelspace()
     names = [f"{lab} {t:.2f} mm" for lab, t in zip(class_labels(result.targets.size), result.targets, strict=True)]
     for n in names:
