@@ -100,7 +100,7 @@ def test_the_real_default_writes_the_thesis_showcase(tmp_path, capsys, monkeypat
 def test_hex_plane_auto_lengths_within_tolerance(tmp_path, capsys):
     src = save_surface(examples.plane((3000.0, 2000.0)), tmp_path / "plane.json")
     out = tmp_path / "out"
-    rc, _, _ = _run(capsys, "run", str(src), "--cells", "4", "4", "--lengths", "auto", "--out", str(out))
+    rc, stdout, _ = _run(capsys, "run", str(src), "--cells", "4", "4", "--lengths", "auto", "--out", str(out))
     s = _summary(out)
     assert rc == 0 and s["ok"]
     k = len(s["rationalized"]["lengths"])
@@ -109,6 +109,7 @@ def test_hex_plane_auto_lengths_within_tolerance(tmp_path, capsys):
     tried = {e["lengths"]: e["ok"] for e in s["lengths_search"]}
     assert tried[k] and all(not ok for kk, ok in tried.items() if kk < k)
     assert k == 1 or tried.get(k - 1) is False  # the fewest: K - 1 was tried and failed
+    assert f"K={k} ok" in stdout
 
 
 def test_3dm_input_written_by_hexframe(tmp_path, capsys):

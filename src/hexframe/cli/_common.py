@@ -129,6 +129,9 @@ def closing_table(summary: dict, folder) -> str:
         ("nodes / struts / cells", f"{summary['nodes']} / {summary['struts']} / {summary['cells']}"),
         (f"variations at {tol:g} mm", f"initial {i['variations']}, relaxed {x['variations']}"),
         (f"strut lengths (K={len(r['lengths'])})", classes),
+        *([("fewest lengths search", ", ".join(f"K={e['lengths']} {'ok' if e['ok'] else 'missed'}"
+                                               for e in summary["lengths_search"]))]
+          if summary["settings"]["lengths"] == "auto" else []),
         ("max length error", f"{n(r['max_length_error'], 3)} mm (tolerance {tol:g} mm), "
                              f"{summary['struts'] - r['out_of_tolerance']} of {summary['struts']} struts within"),
         ("deviation mean / max", f"{n(r['deviation_mean'], 3)} / {n(r['deviation_max'], 3)} mm"),
