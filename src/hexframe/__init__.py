@@ -20,6 +20,7 @@ from .errors import (
     SurfaceFormatError,
 )
 from .frame import Frame, load_frame, save_frame
+from .relax import RelaxResult, relax
 from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
 from .tessellate import tessellate
 
@@ -50,4 +51,6 @@ __all__ = [
     "load_surface",
     "save_surface",
     "tessellate",
+    "relax",
+    "RelaxResult",
 ]
