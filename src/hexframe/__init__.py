@@ -9,7 +9,7 @@
 
 import logging
 
-from . import metrics
+from . import export, fabricate, metrics, pipeline
 from .errors import (
     DomainError,
     FrameError,
@@ -25,8 +25,6 @@ from .surface import EXAMPLES, NurbsSurface, load_surface, save_surface
 from .tessellate import tessellate
 
 __version__ = "0.1.0"
-
-from . import export, fabricate, pipeline  # noqa: E402  (they read __version__)
 
 logging.getLogger("hexframe").addHandler(logging.NullHandler())
 
