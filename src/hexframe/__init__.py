@@ -9,7 +9,7 @@
 
 import logging
 
-from . import metrics
+from . import export, fabricate, metrics, pipeline
 from .cluster import Clustering, cluster
 from .errors import (
     DomainError,
@@ -33,6 +33,9 @@ logging.getLogger("hexframe").addHandler(logging.NullHandler())
 __all__ = [
     "__version__",
     "metrics",
+    "pipeline",
+    "fabricate",
+    "export",
     "HexframeError",
     "SurfaceError",
     "SurfaceFormatError",
