@@ -1,7 +1,6 @@
 import csv
 import json
 import math
-import os
 
 import numpy as np
 import pytest
@@ -14,7 +13,6 @@ from hexframe.surface import examples
 from hexframe.surface.io import save_surface, write_3dm
 
 SMALL = ["--layout", "hex", "--cells", "3", "4"]  # thesis surface, a small honeycomb: fast with any solver
-SLOW = pytest.mark.skipif(not os.environ.get("HEXFRAME_SLOW_TESTS"), reason="set HEXFRAME_SLOW_TESTS=1")
 
 
 def _run(capsys, *argv):
@@ -85,12 +83,12 @@ def test_defaults_are_the_thesis_showcase():
     assert 300 <= frame.n_cells <= 500  # about 400 regular cells
 
 
-@SLOW
 def test_the_real_default_writes_the_thesis_showcase(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc, stdout, _ = _run(capsys, "run")
     s = _summary(tmp_path / "thesis-hexframe")
-    assert rc == (0 if s["ok"] else 1)
+    assert rc == 0 and s["ok"]
+    assert len(s["rationalized"]["lengths"]) == 3 and s["rationalized"]["max_length_error"] <= 0.1
     assert (s["nodes"], s["struts"]) == (1152, 1657)
     assert s["initial"]["variations"] == hf.metrics.variations(
         hf.metrics.strut_lengths(hf.tessellate(hf.load_surface("thesis"), layout="thesis", num=50)), 0.1)
