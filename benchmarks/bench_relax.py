@@ -54,7 +54,8 @@ def _scaling(srf) -> None:
         rep = res.report
         emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes, capped at {iters} iterations (converged: "
              f"{rep['converged']}; envelope {rep['envelope_ok']}; std {rep['before']['std']:.3f} -> "
-             f"{rep['after']['std']:.3f} mm)", t, "s", "<= 60 s", "", t <= 60.0)
+             f"{rep['after']['std']:.3f} mm)", t, "s", "<= 60 s for a whole run", "",
+             bool(rep["converged"]) and t <= 60.0)
         peak = peak_rss_mb()
         emit("relax", f"equalize, peak memory, {frame.n_nodes:,} nodes", peak, "MB", "<= 2048 MB", "", peak <= 2048)
 
