@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .checks import positive_int, positive_number
 from .errors import SettingsError
 from .metrics import variation_groups
 
@@ -144,25 +145,10 @@ def kmeans_1d(values: np.ndarray, k: int) -> tuple[np.ndarray, float]:
 
 
 def _check_k(k, m: int) -> int:
-    try:
-        f = float(k)
-    except (TypeError, ValueError):
-        raise SettingsError(f"lengths: expected a positive whole number of targets, got {k!r}") from None
-    if not np.isfinite(f) or f != int(f) or f < 1:
-        raise SettingsError(f"lengths: expected a positive whole number of targets, got {k!r}")
+    kk = positive_int(k, "lengths", what="a positive whole number of targets")
     if m == 0:
         raise SettingsError("lengths: there are no struts to cluster")
-    return int(f)
-
-
-def _check_tol(tol) -> float:
-    try:
-        t = float(tol)
-    except (TypeError, ValueError):
-        raise SettingsError(f"tol: expected a positive number, got {tol!r}") from None
-    if not np.isfinite(t) or t <= 0:
-        raise SettingsError(f"tol: expected a positive number, got {tol!r}")
-    return t
+    return kk
 
 
 def _from_groups(x: np.ndarray, order: np.ndarray, starts: np.ndarray, method: str, mid: bool) -> Clustering:
@@ -219,7 +205,7 @@ def cluster(lengths: np.ndarray, k: int | None = None, method: str = "kmeans", t
     order = np.argsort(x, kind="stable")
     m = x.size
     if method == "cover":
-        t = _check_tol(tol)
+        t = positive_number(tol, "tol")
         if m == 0:
             raise SettingsError("lengths: there are no struts to cluster")
         starts = variation_groups(x, 2.0 * t)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import positive_number
 from .errors import SettingsError
 from .frame import Frame
 
@@ -42,16 +43,6 @@ def strut_lengths(frame: Frame) -> np.ndarray:
     return lengths(frame.nodes, frame.struts)
 
 
-def _check_tol(tol: float) -> float:
-    try:
-        t = float(tol)
-    except (TypeError, ValueError):
-        raise SettingsError(f"tol: expected a positive number, got {tol!r}") from None
-    if not np.isfinite(t) or t <= 0:
-        raise SettingsError(f"tol: expected a positive number, got {tol!r}")
-    return t
-
-
 def variation_groups(values: np.ndarray, tol: float = 0.1) -> np.ndarray:
     """Start index (into the sorted values) of each group of the greedy cover; (K,) int.
 
@@ -59,7 +50,7 @@ def variation_groups(values: np.ndarray, tol: float = 0.1) -> np.ndarray:
     number of groups each spanning at most ``tol`` (any cover must start a new group at the first value beyond
     each greedy group's reach).
     """
-    t = _check_tol(tol)
+    t = positive_number(tol, "tol")
     s = np.sort(np.asarray(values, dtype=np.float64).ravel())
     starts = []
     i = 0
@@ -76,7 +67,7 @@ def variations(values: np.ndarray, tol: float = 0.1) -> int:
 
 def distinct_lengths(values: np.ndarray, tol: float = 0.1) -> int:
     """Number of distinct values after rounding to multiples of ``tol`` (a cruder count than variations)."""
-    t = _check_tol(tol)
+    t = positive_number(tol, "tol")
     return int(np.unique(np.round(np.asarray(values, dtype=np.float64) / t)).size)
 
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics
+from .checks import positive_int, positive_number
 from .errors import SettingsError, SurfaceError
 from .frame import Frame
 from .surface.io import load_surface, surface_from_dict, surface_to_dict
@@ -137,26 +138,6 @@ def _choice(value: str, options: tuple[str, ...], name: str) -> str:
     return value
 
 
-def _positive(value, name: str) -> float:
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(f"{name}: expected a positive number, got {value!r}") from None
-    if not math.isfinite(f) or f <= 0:
-        raise SettingsError(f"{name}: expected a positive number, got {value!r}")
-    return f
-
-
-def _whole(value, name: str) -> int:
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}") from None
-    if not math.isfinite(f) or f != int(f) or f < 1:
-        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}")
-    return int(f)
-
-
 def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
     """Validate ``settings`` and fill the surface-dependent defaults.
 
@@ -177,7 +158,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
     if layout == "thesis":
         if given_density:
             raise SettingsError("layout thesis: the density is set by num alone (cells/strut length need --layout hex)")
-        num = _whole(DEFAULT_NUM if num is None else num, "num")
+        num = positive_int(DEFAULT_NUM if num is None else num, "num")
     else:
         if num is not None:
             raise SettingsError("num: only the thesis layout takes num; use cells or strut length for hex")
@@ -186,9 +167,9 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
                 cu, cv = cells
             except (TypeError, ValueError):
                 raise SettingsError(f"cells: expected two counts (nu, nv), got {cells!r}") from None
-            cells = (_whole(cu, "cells[u]"), _whole(cv, "cells[v]"))
+            cells = (positive_int(cu, "cells[u]"), positive_int(cv, "cells[v]"))
         elif strut_length is not None:
-            strut_length = _positive(strut_length, "strut length")
+            strut_length = positive_number(strut_length, "strut length")
         else:
             strut_length = _default_strut_length(surface)
     if s.method == "thesis" and layout != "thesis":
@@ -199,7 +180,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
                             "(or --relax equalize)")
     lengths = s.lengths
     if lengths != "auto":
-        lengths = _whole(lengths, "lengths")
+        lengths = positive_int(lengths, "lengths")
     try:
         lo, hi = (float(a) for a in s.angles)
     except (TypeError, ValueError):
@@ -217,9 +198,9 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
         lengths=lengths,
         cluster=_choice(s.cluster, CLUSTER_METHODS, "cluster"),
         method=_choice(s.method, SOLVE_METHODS, "method"),
-        tol=_positive(s.tol, "tol"),
+        tol=positive_number(s.tol, "tol"),
         angles=(lo, hi),
-        node_tol=_positive(s.node_tol, "node tolerance"),
+        node_tol=positive_number(s.node_tol, "node tolerance"),
     )
 
 

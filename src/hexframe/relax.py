@@ -27,6 +27,7 @@ import scipy.sparse as sp
 
 from . import envelope as env
 from . import metrics
+from .checks import positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
 from .metrics import DEFAULT_ANGLES
@@ -81,28 +82,6 @@ def _check_angles(angles) -> tuple[float, float]:
     if hi - lo < 2.0:
         raise SettingsError(f"angles: the range {angles!r} is narrower than 2 degrees; no honeycomb fits it")
     return lo, hi
-
-
-def _positive(value, name: str, allow_none: bool = False) -> float | None:
-    if value is None and allow_none:
-        return None
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(f"{name}: expected a positive number, got {value!r}") from None
-    if not np.isfinite(f) or f <= 0:
-        raise SettingsError(f"{name}: expected a positive number, got {value!r}")
-    return f
-
-
-def _count(value, name: str) -> int:
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}") from None
-    if not np.isfinite(f) or f != int(f) or f < 1:
-        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}")
-    return int(f)
 
 
 # ----------------------------------------------------------------------------------------------- boundary
@@ -527,8 +506,8 @@ def relax(
     lo, hi = _check_angles(angles)
     if linear_solver not in (None, "lu", "cg"):
         raise SettingsError(f"linear_solver: expected 'lu', 'cg' or None, got {linear_solver!r}")
-    tol = _positive(tol, "tol")
-    target = _positive(target_length, "target_length", allow_none=True)
+    tol = positive_number(tol, "tol")
+    target = positive_number(target_length, "target_length", allow_none=True)
     margin = float(margin)
     if not (np.isfinite(margin) and 0.0 <= margin < 0.25 * (hi - lo)):
         raise SettingsError(f"margin: expected 0 <= margin < a quarter of the angle range, got {margin!r}")
@@ -537,13 +516,13 @@ def relax(
             raise SettingsError(f"boundary: method 'thesis' fixes the boundary as the seed does; got {boundary!r}")
         if target is not None:
             raise SettingsError("target_length: method 'thesis' has no target length (it averages neighbours)")
-        out = _relax_thesis(frame, surface, _count(10000 if max_iter is None else max_iter, "max_iter"),
-                            _positive(xtol, "xtol"), callback)
+        out = _relax_thesis(frame, surface, positive_int(10000 if max_iter is None else max_iter, "max_iter"),
+                            positive_number(xtol, "xtol"), callback)
     else:
         held = held_parameters(frame, surface, boundary)
         out = _relax_equalize(frame, surface, held, (lo, hi), target,
-                              _count(300 if max_iter is None else max_iter, "max_iter"), margin,
-                              _positive(band, "band"), _positive(ftol, "ftol"), linear_solver, callback)
+                              positive_int(300 if max_iter is None else max_iter, "max_iter"), margin,
+                              positive_number(band, "band"), positive_number(ftol, "ftol"), linear_solver, callback)
     new = frame.with_nodes(out["nodes"], out["uv"])
     movement = np.linalg.norm(new.nodes - frame.nodes, axis=1)
     disp = metrics.displacement(new.nodes, frame.nodes)

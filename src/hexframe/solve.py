@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from . import metrics
+from .checks import positive_int, positive_number
 from .cluster import CLUSTER_METHODS, Clustering, cluster
 from .errors import SettingsError
 from .frame import Frame
@@ -109,19 +110,9 @@ def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targe
     if cluster_method not in CLUSTER_METHODS:
         raise SettingsError(
             f"cluster: unknown method {cluster_method!r}; choose one of {', '.join(CLUSTER_METHODS)}")
-    try:
-        t = float(tol)
-    except (TypeError, ValueError):
-        raise SettingsError(f"tol: expected a positive number, got {tol!r}") from None
-    if not np.isfinite(t) or t <= 0:
-        raise SettingsError(f"tol: expected a positive number, got {tol!r}")
+    t = positive_number(tol, "tol")
     if targets is None and cluster_method != "cover":
-        try:
-            k = float(lengths)
-        except (TypeError, ValueError):
-            raise SettingsError(f"lengths: expected a positive whole number of targets, got {lengths!r}") from None
-        if not np.isfinite(k) or k != int(k) or k < 1:
-            raise SettingsError(f"lengths: expected a positive whole number of targets, got {lengths!r}")
+        positive_int(lengths, "lengths", what="a positive whole number of targets")
     if targets is not None:
         tg = np.asarray(targets, dtype=np.float64).ravel()
         if tg.size == 0 or not np.all(np.isfinite(tg)) or np.any(tg <= 0):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
 from .surface.nurbs import NurbsSurface
@@ -111,16 +112,6 @@ def _mean_iso_lengths(surface: NurbsSurface, region, samples: int = 33) -> tuple
     p = surface.evaluate(uu.ravel(), vv.ravel()).reshape(uu.shape + (3,))
     along_v = np.linalg.norm(np.diff(p, axis=1), axis=2).sum(axis=1).mean()
     return float(along_u), float(along_v)
-
-
-def _positive_int(value, name: str) -> int:
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}") from None
-    if not np.isfinite(f) or f != int(f) or f < 1:
-        raise SettingsError(f"{name}: expected a positive whole number, got {value!r}")
-    return int(f)
 
 
 def _counts_for_length(surface, region, strut_length: float, orientation: str) -> tuple[int, int]:
@@ -272,7 +263,7 @@ def tessellate(
     if layout == "thesis":
         if cells is not None or strut_length is not None or region is not None:
             raise SettingsError("layout 'thesis': density is set by num alone (no cells, strut_length, region)")
-        return _thesis_frame(surface, _positive_int(50 if num is None else num, "num"))
+        return _thesis_frame(surface, positive_int(50 if num is None else num, "num"))
     if layout != "hex":
         raise SettingsError(f"layout: unknown layout {layout!r}; choose 'hex' or 'thesis'")
     if num is not None:
@@ -287,15 +278,10 @@ def tessellate(
             cu, cv = cells
         except (TypeError, ValueError):
             raise SettingsError(f"cells: expected two counts (nu, nv), got {cells!r}") from None
-        cu, cv = _positive_int(cu, "cells[u]"), _positive_int(cv, "cells[v]")
+        cu, cv = positive_int(cu, "cells[u]"), positive_int(cv, "cells[v]")
         nx, ny = (cu, cv) if orientation == "v" else (cv, cu)
         return _hex_frame(surface, reg, nx, ny, orientation)
-    try:
-        target = float(strut_length)
-    except (TypeError, ValueError):
-        raise SettingsError(f"strut_length: expected a positive number, got {strut_length!r}") from None
-    if not np.isfinite(target) or target <= 0:
-        raise SettingsError(f"strut_length: expected a positive number, got {strut_length!r}")
+    target = positive_number(strut_length, "strut_length")
     nx, ny = _counts_for_length(surface, reg, target, orientation)
     n_est = (2 * nx + 1) * (ny + 1)
     if n_est > MAX_NODES:
