@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
-from typing import NoReturn
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn
+
+from ..errors import HexframeError
+from ..export import FILES, check_target, write_all
 
 __all__ = ["UsageError", "Parser", "positive_float", "positive_int", "angle", "lengths_arg", "Progress", "fail",
-           "closing_table"]
+           "closing_table", "write_and_print"]
 
 
 class UsageError(Exception):
@@ -144,3 +150,24 @@ def closing_table(summary: dict, folder) -> str:
     ]
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+def write_and_print(make_result: Callable[[], Any], out: Path, args: argparse.Namespace, progress: Progress) -> int:
+    """Build the run's result, write its folder atomically, print the closing table (or the summary with
+    ``--json``); the exit status: 0 within tolerance and envelope, 1 missed (outputs written), 2 bad input."""
+    try:
+        check_target(out, args.force)
+        result = make_result()
+        folder = write_all(result, out, force=args.force, progress=progress.files(len(FILES) + args.connectors),
+                           connectors=args.connectors)
+    except HexframeError as exc:
+        return fail(str(exc))
+    except OSError as exc:
+        return fail(f"{out}: cannot write the outputs ({exc.strerror or exc})")
+    if args.json:
+        print(json.dumps(result.summary, indent=2))
+    elif not args.quiet:
+        print(closing_table(result.summary, folder.resolve()))
+    if not result.ok:
+        print(f"hexframe: warning: {'; '.join(result.summary['flags'])}", file=sys.stderr)
+    return 0 if result.ok else 1

@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 
-from ..errors import HexframeError
-from ..export import FILES, check_target, write_all
 from ..frame import load_frame
 from ..pipeline import RunResult
-from ._common import Parser, Progress, closing_table, fail
+from ._common import Parser, Progress, write_and_print
 
 __all__ = ["main"]
 
@@ -28,20 +24,9 @@ def main(argv: list[str]) -> int:
     a = p.parse_args(argv)
     out = Path(a.out)
     progress = Progress(enabled=not a.quiet)
-    try:
-        check_target(out, a.force)
+
+    def rebuild() -> RunResult:
         _, doc = load_frame(a.frame)
-        result = RunResult.from_dict(doc, where=str(a.frame))
-        folder = write_all(result, out, force=a.force, progress=progress.files(len(FILES) + a.connectors),
-                           connectors=a.connectors)
-    except HexframeError as exc:
-        return fail(str(exc))
-    except OSError as exc:
-        return fail(f"{out}: cannot write the outputs ({exc.strerror or exc})")
-    if a.json:
-        print(json.dumps(result.summary, indent=2))
-    elif not a.quiet:
-        print(closing_table(result.summary, folder.resolve()))
-    if not result.ok:
-        print(f"hexframe: warning: {'; '.join(result.summary['flags'])}", file=sys.stderr)
-    return 0 if result.ok else 1
+        return RunResult.from_dict(doc, where=str(a.frame))
+
+    return write_and_print(rebuild, out, a, progress)

@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 
 from .. import __version__
-from ..errors import HexframeError
-from ..export import FILES, check_target, write_all
 from ..pipeline import BOUNDARY_MODES, CLUSTER_METHODS, RELAX_METHODS, SOLVE_METHODS, Settings, run
-from ._common import Parser, Progress, angle, closing_table, fail, lengths_arg, positive_float, positive_int
+from ._common import Parser, Progress, angle, lengths_arg, positive_float, positive_int, write_and_print
 
 __all__ = ["main", "parser"]
 
@@ -69,20 +65,7 @@ def main(argv: list[str]) -> int:
                         strut_length=a.strut_length, relax=a.relax, boundary=a.boundary, lengths=a.lengths,
                         cluster=a.cluster, method=a.method, tol=a.tol, angles=tuple(a.angles), node_tol=a.node_tol)
     progress = Progress(enabled=not a.quiet)
-    try:
-        check_target(out, a.force)
-        result = run(a.surface, settings, surface_name=a.surface_name, surface_index=a.surface_index,
-                     progress=progress)
-        folder = write_all(result, out, force=a.force, progress=progress.files(len(FILES) + a.connectors),
-                           connectors=a.connectors)
-    except HexframeError as exc:
-        return fail(str(exc))
-    except OSError as exc:
-        return fail(f"{out}: cannot write the outputs ({exc.strerror or exc})")
-    if a.json:
-        print(json.dumps(result.summary, indent=2))
-    elif not a.quiet:
-        print(closing_table(result.summary, folder.resolve()))
-    if not result.ok:
-        print(f"hexframe: warning: {'; '.join(result.summary['flags'])}", file=sys.stderr)
-    return 0 if result.ok else 1
+    return write_and_print(
+        lambda: run(a.surface, settings, surface_name=a.surface_name, surface_index=a.surface_index,
+                    progress=progress),
+        out, a, progress)
