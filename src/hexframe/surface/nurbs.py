@@ -290,7 +290,7 @@ class NurbsSurface:
         return grids[0], grids[1]
 
     def closest_point(
-        self, points, *, iterations: int = 30, tol: float = 1e-10
+        self, points, *, iterations: int = 30, tol: float = 1e-7
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Closest surface point to each of ``points``.
 
