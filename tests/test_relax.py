@@ -245,15 +245,15 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
     assert res.report["after"]["variations"] < res.report["before"]["variations"]
 
 
-@pytest.mark.parametrize("boundary,std_max,var_max", [("fixed", 8.0, 280), ("slide", 3.5, 160)])
+@pytest.mark.parametrize("boundary,std_max,var_max", [("fixed", 5.0, 200), ("slide", 2.2, 115)])
 def test_thesis_case_reaches_measured_figures(thesis_results, boundary, std_max, var_max):
-    """What the warm-started solver reaches (docs/relax.md): fixed 7.62 mm / 271, slide 3.38 mm / 153."""
+    """What the warm-started solver reaches (docs/relax.md): fixed 4.68 mm / 188, slide 2.02 mm / 108."""
     after = thesis_results[boundary].report["after"]
     assert after["std"] <= std_max and after["variations"] <= var_max
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 7.62 mm / 271 variations (fixed), "
-                                       "3.38 mm / 153 (slide); see docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 4.68 mm / 188 variations (fixed), "
+                                       "2.02 mm / 108 (slide); see docs/relax.md")
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("fixed", 3.0, 200), ("slide", 1.0, 80)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     after = thesis_results[boundary].report["after"]

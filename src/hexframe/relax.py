@@ -44,7 +44,7 @@ _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are so
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
 _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
-_PENALTY_MARGIN = 4.0  # degrees: the warm start's penalty aims this far inside the envelope
+_PENALTY_MARGINS = (6.0, 8.0, 10.0)  # degrees: warm starts whose penalty aims this far inside the envelope
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 
 
@@ -366,7 +366,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         uv = prob.uv0
         return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": 0,
                 "converged": True, "reason": "no free parameter", "phases": [], "history": [], "worst": {}}
-    total, history, phases = 0, [], []
+    total, limit, history, phases = 0, max_iter, [], []
     x_start = x.copy()
 
     def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None):
@@ -377,7 +377,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             if callback is not None:
                 callback(offset + i, cost)
 
-        budget = max_iter - total if cap is None else min(max_iter - total, cap)
+        budget = limit - total if cap is None else min(limit - total, cap)
         res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
                                   settings=LMSettings(max_iter=max(budget, 1), ftol=ftol,
                                                       cost_target=cost_target, solver=solver,
@@ -398,24 +398,36 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     if not feasible:
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
     else:
-        # 2. warm start: from the start, equal lengths under an exterior envelope penalty of rising weight (it
+        # 2. warm starts: from the start, equal lengths under an exterior envelope penalty of rising weight (it
         # may end slightly outside); then the furthest point towards it on the segment from the feasible point
         # that is still strictly inside. The barriers alone stall near the feasible point (many active bounds).
+        # Where this lands is sensitive to how far inside the penalty aims, so several margins are tried, each
+        # with its own iteration budget, and the feasible result with the most equal lengths is kept.
         x_feasible = x.copy()
-        x = x_start.copy()
-        for weight in _PENALTY_WEIGHTS:
-            if total >= max_iter:
-                break
-            run(lambda z, w=weight: prob.penalty(z, w, math.radians(_PENALTY_MARGIN)), 0.0, "warm start", weight,
-                _PENALTY_ITER)
-        x = _furthest_inside(prob, x_feasible, x)
-        # 3. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
-        reason, converged = "iteration limit (spent before the barrier phase)", False
-        for weight in _BARRIER_WEIGHTS:
-            if total >= max_iter:
-                break
-            res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight)
-            reason, converged = res.reason, res.converged
+        best = None
+        for pen_margin in _PENALTY_MARGINS:
+            limit = total + max_iter
+            x = x_start.copy()
+            aim = math.radians(pen_margin)
+            for weight in _PENALTY_WEIGHTS:
+                if total >= limit:
+                    break
+                run(lambda z, w=weight, mg=aim: prob.penalty(z, w, mg), 0.0,
+                    f"warm start {pen_margin:g} deg", weight, _PENALTY_ITER)
+            x = _furthest_inside(prob, x_feasible, x)
+            # 3. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
+            reason, converged = "iteration limit (spent before the barrier phase)", False
+            for weight in _BARRIER_WEIGHTS:
+                if total >= limit:
+                    break
+                res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight)
+                reason, converged = res.reason, res.converged
+            r_len, _ = prob._lengths(x, prob._measure(x))
+            spread = float(r_len @ r_len)
+            if best is None or spread < best[0]:
+                best = (spread, x.copy(), reason, converged, pen_margin)
+        _, x, reason, converged, chosen = best
+        phases.append({"phase": "chosen warm start", "margin_deg": chosen})
     uv = prob.uv(x)
     return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": total,
             "converged": converged, "reason": reason, "phases": phases, "history": history,
@@ -468,8 +480,8 @@ def relax(
     tol : float
         Tolerance for counting length variations in the report (surface units).
     max_iter : int, optional
-        Iteration cap: optimiser iterations over all penalty phases (``equalize``, default 300) or sweeps
-        (``thesis``, default 10000).
+        Iteration cap: optimiser iterations of each warm-started attempt (``equalize``, default 300; three
+        attempts, see docs/relax.md) or sweeps (``thesis``, default 10000).
     margin : float
         ``equalize``: when the start lies outside the envelope, the feasibility phase aims this many degrees
         inside ``angles`` (and at a corner turn of at least this many degrees).
