@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import positive_number
-from .errors import SettingsError
+from .checks import angle_range, positive_number
 from .frame import Frame
 
 __all__ = [
@@ -218,9 +217,7 @@ def quality(frame: Frame, surface, angles: tuple[float, float] = DEFAULT_ANGLES)
     with an angle outside the range), ``inverted_cells``, ``self_intersecting_cells``, ``outside_domain``
     (nodes whose uv leaves the domain) and ``ok``.
     """
-    lo, hi = float(angles[0]), float(angles[1])
-    if not 0.0 <= lo < hi <= 180.0:
-        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {angles!r}")
+    lo, hi = angle_range(angles)
     ang = node_angles(frame.nodes, frame.struts)
     finite = np.isfinite(ang)
     bad_angle = (finite & ((ang < lo) | (ang > hi))).any(axis=1)

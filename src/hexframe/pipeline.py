@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics
-from .checks import positive_int, positive_number
+from .checks import angle_range, cell_counts, positive_int, positive_number
 from .errors import SettingsError, SurfaceError
 from .frame import Frame
 from .surface.io import load_surface, surface_from_dict, surface_to_dict
@@ -163,11 +163,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
         if num is not None:
             raise SettingsError("num: only the thesis layout takes num; use cells or strut length for hex")
         if cells is not None:
-            try:
-                cu, cv = cells
-            except (TypeError, ValueError):
-                raise SettingsError(f"cells: expected two counts (nu, nv), got {cells!r}") from None
-            cells = (positive_int(cu, "cells[u]"), positive_int(cv, "cells[v]"))
+            cells = cell_counts(cells)
         elif strut_length is not None:
             strut_length = positive_number(strut_length, "strut length")
         else:
@@ -181,12 +177,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
     lengths = s.lengths
     if lengths != "auto":
         lengths = positive_int(lengths, "lengths")
-    try:
-        lo, hi = (float(a) for a in s.angles)
-    except (TypeError, ValueError):
-        raise SettingsError(f"angles: expected two numbers (min, max) in degrees, got {s.angles!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi <= 180.0):
-        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {s.angles!r}")
+    lo, hi = angle_range(s.angles)
     return replace(
         s,
         layout=layout,

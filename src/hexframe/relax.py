@@ -27,7 +27,7 @@ import scipy.sparse as sp
 
 from . import envelope as env
 from . import metrics
-from .checks import positive_int, positive_number
+from .checks import angle_range, positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
 from .metrics import DEFAULT_ANGLES
@@ -71,14 +71,7 @@ class RelaxResult:
 
 # ----------------------------------------------------------------------------------------------- settings
 def _check_angles(angles) -> tuple[float, float]:
-    try:
-        lo, hi = float(angles[0]), float(angles[1])
-        if len(angles) != 2:
-            raise ValueError
-    except (TypeError, ValueError, IndexError):
-        raise SettingsError(f"angles: expected (min, max) in degrees, got {angles!r}") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi <= 180.0):
-        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {angles!r}")
+    lo, hi = angle_range(angles)
     if hi - lo < 2.0:
         raise SettingsError(f"angles: the range {angles!r} is narrower than 2 degrees; no honeycomb fits it")
     return lo, hi

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from . import metrics
-from .checks import positive_int, positive_number
+from .checks import angle_range, positive_int, positive_number
 from .cluster import CLUSTER_METHODS, Clustering, cluster
 from .errors import SettingsError
 from .frame import Frame
@@ -117,9 +117,7 @@ def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targe
         tg = np.asarray(targets, dtype=np.float64).ravel()
         if tg.size == 0 or not np.all(np.isfinite(tg)) or np.any(tg <= 0):
             raise SettingsError(f"targets: expected positive finite lengths, got {targets!r}")
-    lo, hi = float(angles[0]), float(angles[1])
-    if not 0.0 <= lo < hi <= 180.0:
-        raise SettingsError(f"angles: expected 0 <= min < max <= 180 degrees, got {angles!r}")
+    angle_range(angles)
     p = float(precision)
     if not np.isfinite(p) or p <= 0 or p > t:
         raise SettingsError(f"precision: expected a positive number no larger than tol={t:g}, got {precision!r}")

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import positive_int, positive_number
+from .checks import cell_counts, positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
 from .surface.nurbs import NurbsSurface
@@ -274,11 +274,7 @@ def tessellate(
     if (cells is None) == (strut_length is None):
         raise SettingsError("density: give exactly one of cells=(nu, nv) or strut_length=L")
     if cells is not None:
-        try:
-            cu, cv = cells
-        except (TypeError, ValueError):
-            raise SettingsError(f"cells: expected two counts (nu, nv), got {cells!r}") from None
-        cu, cv = positive_int(cu, "cells[u]"), positive_int(cv, "cells[v]")
+        cu, cv = cell_counts(cells)
         nx, ny = (cu, cv) if orientation == "v" else (cv, cu)
         return _hex_frame(surface, reg, nx, ny, orientation)
     target = positive_number(strut_length, "strut_length")
