@@ -27,7 +27,7 @@ def thesis():
 @pytest.fixture(scope="module")
 def thesis_results(thesis):
     srf, frame = thesis
-    return {b: hf.relax(frame, srf, "equalize", b) for b in ("fixed", "slide")}
+    return {b: hf.relax(frame, srf, "equalize", b) for b in ("fixed", "slide", "free")}
 
 
 def _regular_plane(nu: int = 4, nv: int = 4, side: float = 100.0):
@@ -231,7 +231,7 @@ def test_callback_and_report_serialisable():
 
 
 # ------------------------------------------------------------------------------------------------ thesis case bars
-@pytest.mark.parametrize("boundary", ["fixed", "slide"])
+@pytest.mark.parametrize("boundary", ["fixed", "slide", "free"])
 def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
     srf, frame = thesis
     res = thesis_results[boundary]
@@ -245,16 +245,20 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
     assert res.report["after"]["variations"] < res.report["before"]["variations"]
 
 
-@pytest.mark.parametrize("boundary,std_max,var_max", [("fixed", 5.0, 200), ("slide", 2.2, 115)])
-def test_thesis_case_reaches_measured_figures(thesis_results, boundary, std_max, var_max):
-    """What the warm-started solver reaches (docs/relax.md): fixed 4.68 mm / 188, slide 2.02 mm / 108."""
-    after = thesis_results[boundary].report["after"]
-    assert after["std"] <= std_max and after["variations"] <= var_max
-
-
-@pytest.mark.xfail(strict=True, reason="bar not reached: measured std 4.68 mm / 188 variations (fixed), "
-                                       "2.02 mm / 108 (slide); see docs/relax.md")
-@pytest.mark.parametrize("boundary,std_bar,var_bar", [("fixed", 3.0, 200), ("slide", 1.0, 80)])
+@pytest.mark.parametrize("boundary,std_bar,var_bar", [("slide", 1.0, 80), ("free", 0.05, 3)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
+    """Issue 3's bar for slide (std <= 1 mm, <= 80 variations) and, with a free boundary, close to one length
+    (measured 0.567 mm / 52 and 0.002 mm / 1; docs/relax.md)."""
     after = thesis_results[boundary].report["after"]
     assert after["std"] <= std_bar and after["variations"] <= var_bar
+
+
+def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
+    """Fixed boundary: 3.47 mm / 154 variations measured (docs/relax.md); the variations bar (<= 200) is met."""
+    after = thesis_results["fixed"].report["after"]
+    assert after["std"] <= 3.6 and after["variations"] <= 200
+
+
+@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.47 mm (<= 3.0 asked); docs/relax.md")
+def test_thesis_case_fixed_std_bar(thesis_results):
+    assert thesis_results["fixed"].report["after"]["std"] <= 3.0

@@ -107,13 +107,14 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.nda
     """
     a = x[triplets[:, 1]] - x[triplets[:, 0]]
     b = x[triplets[:, 2]] - x[triplets[:, 0]]
-    la = np.maximum(np.linalg.norm(a, axis=1), 1e-300)
-    lb = np.maximum(np.linalg.norm(b, axis=1), 1e-300)
+    la = np.maximum(np.linalg.norm(a, axis=1), 1e-150)
+    lb = np.maximum(np.linalg.norm(b, axis=1), 1e-150)
     ea = a / la[:, None]
     eb = b / lb[:, None]
-    c = np.clip(np.einsum("ij,ij->i", ea, eb), -1.0, 1.0)
-    theta = np.arccos(c)
-    s = np.maximum(np.sqrt(1.0 - c * c), 1e-12)
+    c = np.einsum("ij,ij->i", ea, eb)
+    s = np.linalg.norm(np.cross(ea, eb), axis=1)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
+    theta = np.arctan2(s, c)
+    s = np.maximum(s, 1e-12)
     ga = -(eb - c[:, None] * ea) / (la * s)[:, None]
     gb = -(ea - c[:, None] * eb) / (lb * s)[:, None]
     return theta, np.stack([-(ga + gb), ga, gb], axis=1)

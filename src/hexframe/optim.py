@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import qdldl
 import scipy.sparse as sp
 from scipy.sparse.linalg import cg, splu
 
@@ -37,8 +38,10 @@ class LMSettings:
     lam0 : initial damping relative to the largest diagonal entry of J^T J
     dense_tail : the last ``dense_tail`` variables couple to many residuals (e.g. shared target lengths); they
         are eliminated by a Schur complement so that the sparse factorisation sees only the sparse block
-    solver : "lu" (sparse direct, exact) or "cg" (Jacobi-preconditioned conjugate gradients, inexact: for
-        very large problems, where the direct factorisation's fill grows too fast; ignores ``dense_tail``)
+    solver : "ldl" (sparse LDL^T of the symmetric positive definite damped normal matrix, qdldl with AMD
+        ordering: exact, and 4.8x faster than "lu" on the thesis relaxation, 3.4 ms vs 16 ms per factorisation),
+        "lu" (scipy's SuperLU, exact) or "cg" (Jacobi-preconditioned conjugate gradients, inexact: for very large
+        problems, where the direct factorisation's fill grows too fast; ignores ``dense_tail``)
     permc_spec : column ordering of the "lu" solver (scipy.sparse.linalg.splu); COLAMD was measured 45x faster
         than MMD_AT_PLUS_A on the thesis case's normal matrix (0.031 s vs 1.41 s per factorisation)
     cg_rtol, cg_maxiter : relative residual and iteration cap of the "cg" solver
@@ -51,7 +54,7 @@ class LMSettings:
     cost_target: float = 0.0
     lam0: float = 1e-4
     dense_tail: int = 0
-    solver: str = "lu"
+    solver: str = "ldl"
     permc_spec: str = "COLAMD"
     cg_rtol: float = 1e-3
     cg_maxiter: int = 500
@@ -92,7 +95,22 @@ def check_jacobian(fun: ResidualFn, x: np.ndarray, h: float = 1e-6, columns: np.
     return worst
 
 
+class _LDL:
+    """Sparse LDL^T of a symmetric positive definite matrix (qdldl, AMD ordering), solving one or many
+    right-hand sides."""
+
+    def __init__(self, a: sp.csc_matrix):
+        self._solver = qdldl.Solver(sp.triu(a, format="csc"), upper=True)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if b.ndim == 1:
+            return self._solver.solve(b)
+        return np.column_stack([self._solver.solve(np.ascontiguousarray(b[:, j])) for j in range(b.shape[1])])
+
+
 def _factorise(a: sp.csc_matrix, cfg: LMSettings):
+    if cfg.solver == "ldl":
+        return _LDL(a)
     options = {"SymmetricMode": True} if cfg.permc_spec == "MMD_AT_PLUS_A" else {}
     return splu(a, permc_spec=cfg.permc_spec, options=options)
 

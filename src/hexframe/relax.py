@@ -46,6 +46,7 @@ _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in t
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
 _PENALTY_MARGINS = (6.0, 8.0, 10.0)  # degrees: warm starts whose penalty aims this far inside the envelope
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
+_BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the barrier phase starts
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,18 +206,28 @@ class _Problem:
         uv[self.free] = x[: self.n_var - (1 if self.target is None else 0)]
         return uv
 
-    def _measure(self, x: np.ndarray) -> dict[str, Any]:
+    def _measure(self, x: np.ndarray, fold: bool = False) -> dict[str, Any]:
+        """Lengths, node angles and corner turns at ``x`` with their gradients.
+
+        ``fold``: a sector found reflex (its struts turn the other way about the normal Su x Sv) measures
+        2 pi - theta, so that hinges outside the envelope pull it back instead of pushing it further. Only the
+        exterior phases (feasibility, warm start) fold: the test flips where a sector's projection passes 180
+        degrees, and on a curved surface the 3D angle there is well below 180 (struts rising out of the tangent
+        plane), so folding makes the angle jump (160 -> 200 degrees measured on the thesis surface) and a
+        barrier phase stalls on it. Inside the envelope the corner-turn terms already keep cells convex, and
+        the raw 3D angle (what ``metrics.quality`` checks) is smooth.
+        """
         uv = self.uv(x)
         s, su, sv = self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)
         length, g_len = env.strut_terms(s, self.struts)
         theta, g_ang = env.angle_terms(s, self.tri_angle)
-        # a reflex sector (more than 180 degrees) measures 2 pi - theta, so that bounds on it pull it back
-        centre = self.tri_angle[:, 0]
-        a = s[self.tri_angle[:, 1]] - s[centre]
-        b = s[self.tri_angle[:, 2]] - s[centre]
-        reflex = self.orient * np.einsum("ij,ij->i", np.cross(a, b), np.cross(su[centre], sv[centre])) < 0
-        theta = np.where(reflex, 2.0 * np.pi - theta, theta)
-        g_ang = np.where(reflex[:, None, None], -g_ang, g_ang)
+        if fold:
+            centre = self.tri_angle[:, 0]
+            a = s[self.tri_angle[:, 1]] - s[centre]
+            b = s[self.tri_angle[:, 2]] - s[centre]
+            reflex = self.orient * np.einsum("ij,ij->i", np.cross(a, b), np.cross(su[centre], sv[centre])) < 0
+            theta = np.where(reflex, 2.0 * np.pi - theta, theta)
+            g_ang = np.where(reflex[:, None, None], -g_ang, g_ang)
         turn, g_turn = env.turn_terms(uv, self.tri_turn)
         return {"uv": uv, "su": su, "sv": sv, "length": length, "g_len": g_len, "theta": theta, "g_ang": g_ang,
                 "turn": turn, "g_turn": g_turn}
@@ -232,7 +243,7 @@ class _Problem:
 
     def feasibility(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges pulling every angle into [lo + margin, hi - margin] and every corner turn above sin(margin)."""
-        return self._hinges(self._measure(x), self.scale, self.margin)
+        return self._hinges(self._measure(x, fold=True), self.scale, self.margin)
 
     def _hinges(self, d: dict[str, Any], weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges ``weight (violation)`` pulling angles into [lo + margin, hi - margin] and corner turns above
@@ -269,7 +280,7 @@ class _Problem:
 
     def penalty(self, x: np.ndarray, weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
         """Lengths plus an exterior hinge penalty on the envelope (the warm start: may end slightly outside)."""
-        d = self._measure(x)
+        d = self._measure(x, fold=True)
         r_len, j_len = self._lengths(x, d)
         r_env, j_env = self._hinges(d, weight * self.scale, margin)
         return np.concatenate([r_len, r_env]), sp.vstack([j_len, j_env], format="csr")
@@ -327,8 +338,12 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
 
 
 def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30) -> np.ndarray:
-    """The point ``inside + a (target - inside)`` with the largest ``a`` in [0, 1] (bisection) that is strictly
-    inside the envelope; ``inside`` must be."""
+    """The point ``inside + a (target - inside)``, ``a`` = 0.9 times the largest ``a`` in [0, 1] (bisection) that
+    is strictly inside the envelope (``target`` itself if it is inside); ``inside`` must be.
+
+    The 0.9 keeps the barrier phase off the envelope's edge: started on it (slack ~1e-9) every step was rejected
+    on the fixed thesis case (std stuck at 10.4 mm; 3.69 mm with the back-off).
+    """
     if prob.strictly_inside(target):
         return target
     lo, hi = 0.0, 1.0
@@ -338,14 +353,14 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
             lo = a
         else:
             hi = a
-    return inside + lo * (target - inside)
+    return inside + _BACK_OFF * lo * (target - inside)
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
                     band: float, ftol: float, solver: str | None, callback) -> dict[str, Any]:
     prob = _problem(frame, surface, held, angles, target, margin, band)
     if solver is None:
-        solver = "cg" if prob.n_var > _DIRECT_LIMIT else "lu"
+        solver = "cg" if prob.n_var > _DIRECT_LIMIT else "ldl"
     (u0, u1), (v0, v1) = surface.domain
     lower = np.broadcast_to(np.array([u0, v0]), prob.uv0.shape)[prob.free]
     upper = np.broadcast_to(np.array([u1, v1]), prob.uv0.shape)[prob.free]
@@ -481,10 +496,10 @@ def relax(
     band : float
         ``equalize``: width (degrees) of the barriers that keep every angle inside ``angles`` and every cell
         corner convex while the lengths are equalised.
-    linear_solver : {"lu", "cg"}, optional
-        ``equalize``: how each step's damped normal equations are solved: sparse LU (exact) or
-        Jacobi-preconditioned conjugate gradients (inexact, for large frames); by default LU up to 5,000
-        unknowns, CG beyond.
+    linear_solver : {"ldl", "lu", "cg"}, optional
+        ``equalize``: how each step's damped normal equations are solved: sparse LDL^T (exact), sparse LU
+        (exact, slower) or Jacobi-preconditioned conjugate gradients (inexact, for large frames); by default
+        LDL^T up to 5,000 unknowns, CG beyond.
     ftol : float
         ``equalize``: a phase stops when an iteration lowers the cost by less than this fraction.
     xtol : float
@@ -509,8 +524,8 @@ def relax(
     if boundary not in BOUNDARY_MODES:
         raise SettingsError(f"boundary: unknown mode {boundary!r}; choose one of {', '.join(BOUNDARY_MODES)}")
     lo, hi = _check_angles(angles)
-    if linear_solver not in (None, "lu", "cg"):
-        raise SettingsError(f"linear_solver: expected 'lu', 'cg' or None, got {linear_solver!r}")
+    if linear_solver not in (None, "ldl", "lu", "cg"):
+        raise SettingsError(f"linear_solver: expected 'ldl', 'lu', 'cg' or None, got {linear_solver!r}")
     tol = positive_number(tol, "tol")
     target = positive_number(target_length, "target_length", allow_none=True)
     margin = float(margin)

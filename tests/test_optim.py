@@ -1,0 +1,56 @@
+"""The shared least-squares engine: every linear solver and the Schur elimination of dense tail variables
+give the same Levenberg-Marquardt path on a small problem with a known minimiser."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from hexframe.optim import LMSettings, check_jacobian, levenberg_marquardt
+
+
+def _chain(n: int = 40, seed: int = 0):
+    """Points on a line pulled to spacing ``t`` (the last variable, shared by every residual) and towards
+    targets: residuals x[i+1] - x[i] - t and 0.1 (x[i] - c[i]); sparse except the dense tail column t."""
+    c = np.sort(np.random.default_rng(seed).uniform(0.0, 10.0, n))
+
+    def fun(z):
+        x, t = z[:-1], z[-1]
+        r = np.concatenate([x[1:] - x[:-1] - t, 0.1 * (x - c)])
+        i = np.arange(n - 1)
+        rows = np.concatenate([i, i, i, n - 1 + np.arange(n)])
+        cols = np.concatenate([i + 1, i, np.full(n - 1, n), np.arange(n)])
+        vals = np.concatenate([np.ones(n - 1), -np.ones(n - 1), -np.ones(n - 1), np.full(n, 0.1)])
+        return r, sp.csr_matrix((vals, (rows, cols)), shape=(2 * n - 1, n + 1))
+
+    return fun, np.append(c + 0.3, 1.0)
+
+
+def test_jacobian_of_the_test_problem():
+    fun, z0 = _chain()
+    assert check_jacobian(fun, z0) < 1e-8
+
+
+@pytest.mark.parametrize("tail", [0, 1])
+def test_linear_solvers_agree(tail):
+    fun, z0 = _chain()
+    out = {}
+    for solver in ("ldl", "lu", "cg"):
+        cfg = LMSettings(max_iter=50, solver=solver, dense_tail=tail, cg_rtol=1e-12, cg_maxiter=2000)
+        out[solver] = levenberg_marquardt(fun, z0, settings=cfg)
+    # the problem is linear least squares: the exact normal-equation solution is the minimiser
+    r0, jac = fun(np.zeros_like(z0))
+    exact = np.linalg.lstsq(jac.toarray(), -r0, rcond=None)[0]
+    for solver, res in out.items():
+        np.testing.assert_allclose(res.x, exact, atol=1e-6, err_msg=solver)
+    np.testing.assert_allclose(out["ldl"].x, out["lu"].x, atol=1e-10)
+
+
+def test_bounds_hold():
+    fun, z0 = _chain()
+    lower = np.full(z0.size, -np.inf)
+    lower[-1] = 2.0  # the spacing may not drop below 2 (the unconstrained minimiser has it near 0.25)
+    res = levenberg_marquardt(fun, z0 + np.append(np.zeros(z0.size - 1), 1.5), lower=lower,
+                              settings=LMSettings(max_iter=100))
+    assert res.x[-1] == pytest.approx(2.0)
