@@ -212,6 +212,10 @@ def test_target_length():
         {"max_iter": 0},
         {"method": "thesis", "boundary": "slide"},
         {"linear_solver": "qr"},
+        {"warm_starts": ()},
+        {"warm_starts": (8.0, -1.0)},
+        {"warm_starts": "8"},
+        {"warm_starts": 8.0},
     ],
 )
 def test_bad_settings(kwargs):

@@ -19,7 +19,7 @@ import qdldl
 import scipy.sparse as sp
 from scipy.sparse.linalg import cg, splu
 
-__all__ = ["LMSettings", "LMResult", "levenberg_marquardt", "check_jacobian", "stack_blocks"]
+__all__ = ["LMSettings", "LMResult", "LDL", "levenberg_marquardt", "check_jacobian", "stack_blocks"]
 
 log = logging.getLogger("hexframe")
 
@@ -95,12 +95,35 @@ def check_jacobian(fun: ResidualFn, x: np.ndarray, h: float = 1e-6, columns: np.
     return worst
 
 
-class _LDL:
-    """Sparse LDL^T of a symmetric positive definite matrix (qdldl, AMD ordering), solving one or many
-    right-hand sides."""
+def _upper(a: sp.spmatrix) -> sp.csc_matrix:
+    """The upper triangle (diagonal included) of a square sparse matrix, CSC with sorted indices (a cheaper
+    scipy.sparse.triu: no COO round trip)."""
+    a = sp.csc_matrix(a)
+    a.sort_indices()
+    col = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
+    keep = a.indices <= col
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(col[keep], minlength=a.shape[1]))])
+    return sp.csc_matrix((a.data[keep], a.indices[keep], ptr), shape=a.shape)
+
+
+class LDL:
+    """Sparse LDL^T factorisation of a symmetric positive definite (n, n) matrix (qdldl, AMD ordering);
+    ``solve(b)`` takes b (n,) or (n, k). ``refactor(a)`` re-uses the ordering and symbolic analysis when ``a``
+    has the same upper-triangle pattern (qdldl's ``update``, about half the cost of a fresh factorisation)."""
 
     def __init__(self, a: sp.csc_matrix):
-        self._solver = qdldl.Solver(sp.triu(a, format="csc"), upper=True)
+        upper = _upper(a)
+        self._pattern = (upper.indptr, upper.indices)
+        self._solver = qdldl.Solver(upper, upper=True)
+
+    def refactor(self, a: sp.csc_matrix) -> LDL:
+        """This factorisation updated to ``a`` if the pattern matches, else a new one."""
+        upper = _upper(a)
+        ptr, ind = self._pattern
+        if np.array_equal(upper.indptr, ptr) and np.array_equal(upper.indices, ind):
+            self._solver.update(upper, upper=True)
+            return self
+        return LDL(a)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         if b.ndim == 1:
@@ -108,46 +131,67 @@ class _LDL:
         return np.column_stack([self._solver.solve(np.ascontiguousarray(b[:, j])) for j in range(b.shape[1])])
 
 
-def _factorise(a: sp.csc_matrix, cfg: LMSettings):
-    if cfg.solver == "ldl":
-        return _LDL(a)
-    options = {"SymmetricMode": True} if cfg.permc_spec == "MMD_AT_PLUS_A" else {}
-    return splu(a, permc_spec=cfg.permc_spec, options=options)
+class _Factors:
+    """The sparse factorisations one LM run keeps between steps (so that LDL^T can re-use its analysis)."""
+
+    def __init__(self, cfg: LMSettings):
+        self.cfg = cfg
+        self.ldl: LDL | None = None
+
+    def __call__(self, a: sp.csc_matrix):
+        if self.cfg.solver == "ldl":
+            self.ldl = LDL(a) if self.ldl is None else self.ldl.refactor(a)
+            return self.ldl
+        options = {"SymmetricMode": True} if self.cfg.permc_spec == "MMD_AT_PLUS_A" else {}
+        return splu(a, permc_spec=self.cfg.permc_spec, options=options)
 
 
-def _solve_damped(jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, lam: float, diag: np.ndarray,
-                  cfg: LMSettings) -> np.ndarray:
-    """Step for the free variables: (J_f^T J_f + lam D_f) dx_f = -J_f^T r; zero elsewhere.
+class _NormalEquations:
+    """The damped normal equations of one LM iteration, ``(J_f^T J_f + lam D_f) dx_f = -J_f^T r``: J_f^T J_f is
+    formed once and each trial damping only changes the diagonal.
 
     With ``dense_tail`` > 0, the free variables among the last ``dense_tail`` columns are eliminated by a Schur
     complement (the sparse block is factorised alone; the small dense block is solved densely).
     """
-    n = jac.shape[1]
-    jf = jac[:, free]
-    d = diag[free]
-    eps = 1e-15 * (1.0 + d.max(initial=0.0))
-    a = (jf.T @ jf).tocsc() + sp.diags(lam * d + eps, format="csc")
-    g = -(jf.T @ r)
-    dx = np.zeros(n)
-    if cfg.solver == "cg":
-        dx[free], _ = cg(a.tocsr(), g, rtol=cfg.cg_rtol, maxiter=cfg.cg_maxiter, M=sp.diags(1.0 / a.diagonal()))
+
+    def __init__(self, jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, diag: np.ndarray, cfg: LMSettings,
+                 factors: _Factors):
+        n = jac.shape[1]
+        jf = jac[:, free]
+        self.n, self.free, self.cfg, self.factors = n, free, cfg, factors
+        self.d = diag[free]
+        self.eps = 1e-15 * (1.0 + self.d.max(initial=0.0))
+        self.normal = (jf.T @ jf).tocsc()
+        self.g = -(jf.T @ r)
+        self.nt = int(np.sum(free >= n - cfg.dense_tail)) if cfg.dense_tail and cfg.solver != "cg" else 0
+        if self.nt:
+            ns = free.size - self.nt  # free is ascending: the tail variables come last
+            a = self.normal.tocsr()
+            self.a11 = a[:ns, :ns].tocsc()
+            self.a12 = a[:ns, ns:].toarray()
+            self.a22 = a[ns:, ns:].toarray()
+
+    def solve(self, lam: float) -> np.ndarray:
+        """The step for damping ``lam``: (n,), zero for the held variables."""
+        shift = lam * self.d + self.eps
+        dx = np.zeros(self.n)
+        if self.cfg.solver == "cg":
+            a = (self.normal + sp.diags(shift)).tocsr()
+            dx[self.free], _ = cg(a, self.g, rtol=self.cfg.cg_rtol, maxiter=self.cfg.cg_maxiter,
+                                  M=sp.diags(1.0 / a.diagonal()))
+            return dx
+        if self.nt == 0:
+            dx[self.free] = self.factors((self.normal + sp.diags(shift, format="csc")).tocsc()).solve(self.g)
+            return dx
+        ns = self.free.size - self.nt
+        g = self.g
+        lu = self.factors((self.a11 + sp.diags(shift[:ns], format="csc")).tocsc())
+        y = lu.solve(np.column_stack([g[:ns], self.a12]))
+        schur = self.a22 + np.diag(shift[ns:]) - self.a12.T @ y[:, 1:]
+        x2 = np.linalg.solve(schur, g[ns:] - self.a12.T @ y[:, 0])
+        dx[self.free[:ns]] = y[:, 0] - y[:, 1:] @ x2
+        dx[self.free[ns:]] = x2
         return dx
-    nt = int(np.sum(free >= n - cfg.dense_tail)) if cfg.dense_tail else 0
-    if nt == 0:
-        dx[free] = _factorise(a, cfg).solve(g)
-        return dx
-    ns = free.size - nt  # free is ascending: the tail variables come last
-    a = a.tocsr()
-    a11 = a[:ns, :ns].tocsc()
-    a12 = a[:ns, ns:].toarray()
-    a22 = a[ns:, ns:].toarray()
-    lu = _factorise(a11, cfg)
-    y = lu.solve(np.column_stack([g[:ns], a12]))
-    schur = a22 - a12.T @ y[:, 1:]
-    x2 = np.linalg.solve(schur, g[ns:] - a12.T @ y[:, 0])
-    dx[free[:ns]] = y[:, 0] - y[:, 1:] @ x2
-    dx[free[ns:]] = x2
-    return dx
 
 
 def levenberg_marquardt(
@@ -186,6 +230,7 @@ def levenberg_marquardt(
     history = [cost]
     lam = None
     nu = 2.0
+    factors = _Factors(cfg)
     reason, converged = "iteration limit", False
     it = 0
     for it in range(1, cfg.max_iter + 1):
@@ -203,8 +248,9 @@ def levenberg_marquardt(
         if lam is None:
             lam = cfg.lam0
         accepted = False
+        normal = _NormalEquations(jac, r, free, diag, cfg, factors)
         for _ in range(30):
-            dx = _solve_damped(jac, r, free, lam, diag, cfg)
+            dx = normal.solve(lam)
             x_new = np.clip(x + dx, lo, hi)
             step = x_new - x
             r_new, jac_new = fun(x_new)

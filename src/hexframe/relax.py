@@ -44,7 +44,6 @@ _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are so
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
 _BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
-_PENALTY_MARGINS = (6.0, 8.0, 10.0)  # degrees: warm starts whose penalty aims this far inside the envelope
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 _BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the barrier phase starts
 
@@ -76,6 +75,19 @@ def _check_angles(angles) -> tuple[float, float]:
     if hi - lo < 2.0:
         raise SettingsError(f"angles: the range {angles!r} is narrower than 2 degrees; no honeycomb fits it")
     return lo, hi
+
+
+def _check_warm_starts(warm_starts, span: float) -> tuple[float, ...]:
+    try:
+        if isinstance(warm_starts, str | bytes):
+            raise TypeError
+        out = tuple(float(m) for m in warm_starts)
+    except (TypeError, ValueError):
+        raise SettingsError(f"warm_starts: expected a sequence of margins in degrees, got {warm_starts!r}") from None
+    if not out or not all(math.isfinite(m) and 0.0 <= m < 0.5 * span for m in out):
+        raise SettingsError(f"warm_starts: expected one or more margins in [0, {0.5 * span:g}) degrees (half the "
+                            f"angle range), got {warm_starts!r}")
+    return out
 
 
 # ----------------------------------------------------------------------------------------------- boundary
@@ -357,7 +369,8 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
-                    band: float, ftol: float, solver: str | None, callback) -> dict[str, Any]:
+                    band: float, warm_starts: tuple[float, ...], ftol: float, solver: str | None,
+                    callback) -> dict[str, Any]:
     prob = _problem(frame, surface, held, angles, target, margin, band)
     if solver is None:
         solver = "cg" if prob.n_var > _DIRECT_LIMIT else "ldl"
@@ -413,7 +426,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # with its own iteration budget, and the feasible result with the most equal lengths is kept.
         x_feasible = x.copy()
         best = None
-        for pen_margin in _PENALTY_MARGINS:
+        for pen_margin in warm_starts:
             limit = total + max_iter
             x = x_start.copy()
             aim = math.radians(pen_margin)
@@ -464,6 +477,7 @@ def relax(
     max_iter: int | None = None,
     margin: float = 0.5,
     band: float = 5.0,
+    warm_starts: tuple[float, ...] = (8.0,),
     linear_solver: str | None = None,
     ftol: float = 1e-6,
     xtol: float = 1e-10,
@@ -488,14 +502,18 @@ def relax(
     tol : float
         Tolerance for counting length variations in the report (surface units).
     max_iter : int, optional
-        Iteration cap: optimiser iterations of each warm-started attempt (``equalize``, default 300; three
-        attempts, see docs/relax.md) or sweeps (``thesis``, default 10000).
+        Iteration cap: optimiser iterations of each warm-started attempt (``equalize``, default 300; one attempt
+        per ``warm_starts`` margin) or sweeps (``thesis``, default 10000).
     margin : float
         ``equalize``: when the start lies outside the envelope, the feasibility phase aims this many degrees
         inside ``angles`` (and at a corner turn of at least this many degrees).
     band : float
         ``equalize``: width (degrees) of the barriers that keep every angle inside ``angles`` and every cell
         corner convex while the lengths are equalised.
+    warm_starts : sequence of float
+        ``equalize``: the margins (degrees) of the warm starts, one attempt each (see docs/relax.md); the
+        feasible result with the most equal lengths is kept. One start at 8 degrees by default; (6, 8, 10)
+        tries three, at three times the cost.
     linear_solver : {"ldl", "lu", "cg"}, optional
         ``equalize``: how each step's damped normal equations are solved: sparse LDL^T (exact), sparse LU
         (exact, slower) or Jacobi-preconditioned conjugate gradients (inexact, for large frames); by default
@@ -542,7 +560,8 @@ def relax(
         held = held_parameters(frame, surface, boundary)
         out = _relax_equalize(frame, surface, held, (lo, hi), target,
                               positive_int(300 if max_iter is None else max_iter, "max_iter"), margin,
-                              positive_number(band, "band"), positive_number(ftol, "ftol"), linear_solver, callback)
+                              positive_number(band, "band"), _check_warm_starts(warm_starts, hi - lo),
+                              positive_number(ftol, "ftol"), linear_solver, callback)
     new = frame.with_nodes(out["nodes"], out["uv"])
     movement = np.linalg.norm(new.nodes - frame.nodes, axis=1)
     disp = metrics.displacement(new.nodes, frame.nodes)

@@ -25,14 +25,13 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from . import metrics
 from .checks import angle_range, positive_int, positive_number
 from .cluster import CLUSTER_METHODS, Clustering, cluster
 from .errors import SettingsError
 from .frame import Frame
-from .optim import LMSettings, levenberg_marquardt
+from .optim import LDL, LMSettings, levenberg_marquardt
 from .solve_terms import Terms, angle, angle_triples, assemble, closeness, length, positions
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles"]
@@ -231,7 +230,7 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
         dinv = np.where(colsq > 0, 1.0 / np.maximum(colsq, 1e-300), 0.0)
         a = (jac @ sp.diags(dinv) @ jac.T).tocsc()
         a = a + sp.identity(a.shape[0], format="csc") * (1e-12 * max(a.diagonal().max(initial=0.0), 1e-300))
-        y = splu(a, permc_spec="COLAMD").solve(-r)
+        y = LDL(a).solve(-r)
         dz = dinv * (jac.T @ y)
         worst = np.max(np.abs(r))
         step = 1.0
