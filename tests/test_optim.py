@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from hexframe.optim import LMSettings, check_jacobian, levenberg_marquardt
+from hexframe.optim import LDL, LMSettings, check_jacobian, levenberg_marquardt
 
 
 def _chain(n: int = 40, seed: int = 0):
@@ -54,3 +54,22 @@ def test_bounds_hold():
     res = levenberg_marquardt(fun, z0 + np.append(np.zeros(z0.size - 1), 1.5), lower=lower,
                               settings=LMSettings(max_iter=100))
     assert res.x[-1] == pytest.approx(2.0)
+
+
+
+def test_ldl_refactor_reuses_the_analysis_for_the_same_pattern():
+    rng = np.random.default_rng(0)
+
+    def spd(seed):
+        a = sp.random(120, 120, 0.03, random_state=seed)
+        return (a @ a.T + 3.0 * sp.identity(120)).tocsc()
+
+    a, b = spd(1), spd(2)
+    rhs = rng.normal(size=120)
+    first = LDL(a)
+    assert first.refactor(2.0 * a) is first  # same pattern: updated in place
+    other = first.refactor(b)  # another pattern: a new analysis
+    assert other is not first
+    np.testing.assert_allclose(2.0 * a @ first.solve(rhs), rhs, atol=1e-12)
+    np.testing.assert_allclose(b @ other.solve(np.column_stack([rhs, 2 * rhs])), np.column_stack([rhs, 2 * rhs]),
+                               atol=1e-12)

@@ -105,7 +105,7 @@ def test_invariants_fixed_boundary(thesis):
 def test_slide_keeps_boundary_on_its_iso_lines(thesis):
     f = hf.tessellate(thesis, cells=(4, 4))
     rat = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide")
-    roles = slide_roles(f)
+    roles = slide_roles(f, thesis)
     b = f.boundary
     held_u = b & ~roles[:, 0]
     held_v = b & ~roles[:, 1]
@@ -141,15 +141,17 @@ def test_thesis_k3_slide_quality_bar(thesis, seed_frame):
 
 
 def test_thesis_k1_free_quality_bar(thesis, seed_frame):
-    rat = hf.rationalize(seed_frame, thesis, lengths=1, tol=0.1, boundary="free")
+    """One strut length for the whole frame, as `hexframe run --boundary free --lengths 1` does it: relax with a
+    free boundary (std 0.002 mm), then solve onto one target; measured: exact and on the surface (docs)."""
+    relaxed = hf.relax(seed_frame, thesis, "equalize", "free").frame
+    rat = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="free")
     rep = rat.report
     assert rat.converged, rep["reason"]
-    assert rat.targets.size == 1 and rep["max_length_error"] <= 0.1
-    assert rep["max_length_error"] <= 1e-3
+    assert rat.targets.size == 1 and rep["max_length_error"] <= 1e-3
     q = rep["quality"]
     assert q["ok"] and q["inverted_cells"] == 0 and q["outside_domain"] == 0
     assert 60.0 <= rep["angle_min"] and rep["angle_max"] <= 165.0
-    assert rep["deviation_max"] <= 2.0
+    assert rep["deviation_max"] <= 0.1  # the bar asks <= 2 mm
 
 
 # --- the seed's release against a line-by-line transcription of Appendix III ------------------------------

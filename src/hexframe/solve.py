@@ -32,6 +32,7 @@ from .cluster import CLUSTER_METHODS, Clustering, cluster
 from .errors import SettingsError
 from .frame import Frame
 from .optim import LDL, LMSettings, levenberg_marquardt
+from .relax import held_parameters
 from .solve_terms import Terms, angle, angle_triples, assemble, closeness, length, positions
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles"]
@@ -75,28 +76,16 @@ class Rationalization:
         return bool(self.report["converged"])
 
 
-def slide_roles(frame: Frame) -> np.ndarray:
+def slide_roles(frame: Frame, surface) -> np.ndarray:
     """Which parameters of each boundary node may move in ``slide`` mode: (n, 2) bool (u free, v free).
 
-    A boundary node whose u equals the least or greatest u of the boundary nodes lies on that iso-u line and
-    slides along v; likewise for v. Nodes on two such lines (corners) and boundary nodes on none are fixed.
-    Interior rows are False (not boundary nodes).
+    The same iso-lines as relaxation's (:func:`hexframe.relax.held_parameters`): a boundary node slides along
+    its boundary iso-line, corners and boundary nodes on no iso-line are fixed. Interior rows are False (not
+    boundary nodes). One definition for both, so that a frame relaxed with a sliding boundary can be
+    rationalised with the same one (an earlier copy here read the iso-lines from the extreme u, v of the
+    current boundary nodes, and after relaxation held 25 of the thesis case's 94 boundary nodes fixed).
     """
-    b = frame.boundary
-    out = np.zeros((frame.n_nodes, 2), dtype=bool)
-    if not b.any():
-        return out
-    uv = frame.uv
-    on = np.zeros((frame.n_nodes, 2), dtype=bool)
-    for c in (0, 1):
-        vals = uv[b, c]
-        lo, hi = vals.min(), vals.max()
-        eps = 1e-9 * max(1.0, hi - lo)
-        on[:, c] = b & ((np.abs(uv[:, c] - lo) <= eps) | (np.abs(uv[:, c] - hi) <= eps))
-    single = on[:, 0] ^ on[:, 1]
-    out[:, 0] = single & on[:, 1]  # on an iso-v line: u moves
-    out[:, 1] = single & on[:, 0]
-    return out
+    return np.asarray(frame.boundary, dtype=bool)[:, None] & ~held_parameters(frame, surface, "slide")
 
 
 def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targets, angles, precision):
@@ -164,7 +153,7 @@ class _Problem:
         if boundary == "fixed":
             free[b] = False
         elif boundary == "slide":
-            roles = slide_roles(frame)
+            roles = slide_roles(frame, surface)
             free[b, :2] = roles[b]
             free[b, 2] = False
         if on_surface:
