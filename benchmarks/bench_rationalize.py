@@ -1,8 +1,8 @@
 """Rationalisation: the seed's case end to end, and iterations / time / memory for 1e3, 1e4, 1e5-node frames.
 
-1e4 nodes runs with a capped iteration budget and reports whether it converged. At 1e5 nodes one sparse LU of
-the damped normal equations alone takes longer than the target allows for a whole solve, so the benchmark times
-the two kernels of one LM iteration (residuals + Jacobian, one factorisation) and projects (docs/rationalize.md).
+1e4 nodes runs with a capped iteration budget and reports whether it converged. At 1e5 nodes the benchmark times
+the two kernels of one LM iteration (residuals + Jacobian, one sparse LDL^T factorisation of the damped normal
+equations, as the solver does it) and projects a whole solve from them (docs/rationalize.md).
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 import hexframe as hf
 from common import emit, peak_rss_mb, quick
 from hexframe import solve as hs
+from hexframe.optim import LDL
 from hexframe.solve_terms import Terms, angle_triples
 
 
@@ -48,11 +48,15 @@ def _kernels(srf, frame) -> None:
     ns = a.shape[0] - 3
     a11 = (a[:ns, :ns] + sp.diags(1e-3 * a.diagonal()[:ns] + 1e-9)).tocsc()
     t0 = time.perf_counter()
-    lu = splu(a11, permc_spec="COLAMD")
-    t_lu = time.perf_counter() - t0
+    LDL(a11)
+    t_ldl = time.perf_counter() - t0
+    # thesis case: 172 iterations made 267 evaluations and 262 factorisations, about 1.5 of each per iteration
+    projected = 250 * 1.5 * (t_fun + t_ldl)
     emit("rationalize", f"{n:,} nodes: residuals + Jacobian", t_fun, "s", "", f"{jac.shape[0]:,} x {jac.shape[1]:,}")
-    emit("rationalize", f"{n:,} nodes: one sparse LU (COLAMD)", t_lu, "s", "<= 120 s for the whole solve",
-         f"{lu.L.nnz + lu.U.nnz:,} factor entries; a solve needs ~250 iterations x ~3 factorisations", False)
+    emit("rationalize", f"{n:,} nodes: one sparse LDL^T (qdldl, AMD)", t_ldl, "s", "",
+         f"{a11.shape[0]:,} unknowns, {a11.nnz:,} entries", None)
+    emit("rationalize", f"{n:,} nodes: projected whole solve (250 it x 1.5 x (evaluation + factorisation))",
+         projected, "s", "<= 120 s", "projection from the two kernels, not a run", projected <= 120.0)
 
 
 def main() -> None:
