@@ -285,3 +285,15 @@ def test_callback_reports_progress_and_result_is_deterministic():
     assert seen and {"stage", "iteration", "cost"} <= set(seen[0])
     np.testing.assert_array_equal(a.frame.nodes, b.frame.nodes)
     np.testing.assert_array_equal(a.assignment, b.assignment)
+
+
+def test_fixed_boundary_names_the_struts_it_cannot_change(thesis, seed_frame):
+    """Two struts of the seed grid join two boundary nodes; with the boundary fixed their lengths (38.83 and
+    39.89 mm, 1.06 mm apart) cannot change, so they alone need two targets, and a failure says so."""
+    stuck = hf.solve.immovable_struts(seed_frame, thesis, "fixed")
+    assert stuck.sum() == 2
+    assert not hf.solve.immovable_struts(seed_frame, thesis, "free").any()
+    rat = hf.rationalize(seed_frame, thesis, lengths=1, boundary="fixed", restarts=0, max_iter=20)
+    assert not rat.converged
+    assert rat.report["immovable_struts"] == 2 and rat.report["immovable_targets"] == 2
+    assert "2 strut(s) join two nodes the 'fixed' boundary holds in place" in rat.report["reason"]

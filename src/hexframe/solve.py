@@ -35,7 +35,7 @@ from .optim import LDL, LMSettings, levenberg_marquardt
 from .relax import held_parameters
 from .solve_terms import Terms, angle, angle_triples, assemble, closeness, length, positions
 
-__all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles"]
+__all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts"]
 
 log = logging.getLogger("hexframe")
 
@@ -86,6 +86,24 @@ def slide_roles(frame: Frame, surface) -> np.ndarray:
     current boundary nodes, and after relaxation held 25 of the thesis case's 94 boundary nodes fixed).
     """
     return np.asarray(frame.boundary, dtype=bool)[:, None] & ~held_parameters(frame, surface, "slide")
+
+
+def immovable_struts(frame: Frame, surface, boundary: str) -> np.ndarray:
+    """Struts whose two end nodes ``boundary`` holds in place entirely (no parameter free): their lengths cannot
+    change, so each needs a target within tol of its present length. (m,) bool."""
+    b = np.asarray(frame.boundary, dtype=bool)
+    if boundary == "fixed":
+        held = b
+    elif boundary == "slide":
+        held = b & ~slide_roles(frame, surface).any(axis=1)
+    else:
+        held = np.zeros(frame.n_nodes, dtype=bool)
+    return held[np.asarray(frame.struts)].all(axis=1)
+
+
+def _cover_count(lengths: np.ndarray, tol: float) -> int:
+    """The fewest targets that put every length within ``tol`` of one (0 for no lengths)."""
+    return cluster(lengths, None, "cover", tol).k if lengths.size else 0
 
 
 def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targets, angles, precision):
@@ -445,9 +463,11 @@ def rationalize(
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
         _, new, tg, assign, info, attempt = best
+        stuck = immovable_struts(frame, surface, boundary)
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
-                 "iterations": total_iters, "passes": runs,
-                 "best_pass": attempt + 1}
+                 "iterations": total_iters, "passes": runs, "best_pass": attempt + 1,
+                 "immovable_struts": int(stuck.sum()),
+                 "immovable_targets": _cover_count(lens0[stuck], t)}
     report, err, dev, disp = _report(frame, new, surface, tg, assign, t, angles, extra)
     met = report["struts_outside_tol"] == 0 and report["envelope_ok"]
     if method == "thesis":
@@ -463,6 +483,11 @@ def rationalize(
                            f"(worst {report['max_length_error']:.4g})")
             if not report["envelope_ok"]:
                 why.append("quality envelope violated")
+            stuck = report.get("immovable_struts", 0)
+            if stuck:
+                why.append(f"{stuck} strut(s) join two nodes the {boundary!r} boundary holds in place, so their "
+                           f"lengths cannot change, and they alone need {report['immovable_targets']} of the "
+                           f"{tg.size} targets")
             report["reason"] = "; ".join(why)
     report["seconds"] = time.perf_counter() - t_start
     log.info("rationalize(%s): K=%d, max |L-t| %.3g, deviation max %.3g, %s", method, tg.size,
