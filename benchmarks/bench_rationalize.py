@@ -69,6 +69,14 @@ def main() -> None:
     emit("rationalize", "thesis num=50, K=3 slide, end to end", t, "s", "<= 2 s",
          f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
          t <= 2.0)
+    relaxed = hf.relax(frame, srf, "equalize", "slide").frame
+    t0 = time.perf_counter()
+    rat = hf.rationalize(relaxed, srf, lengths=3, tol=0.1, boundary="slide")
+    t = time.perf_counter() - t0
+    rep = rat.report
+    emit("rationalize", "thesis num=50, K=3 slide, from the slide relaxation (as hexframe run)", t, "s", "<= 2 s",
+         f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
+         t <= 2.0)
     sweeps = 200 if quick() else 2000
     t0 = time.perf_counter()
     seed = hf.rationalize(frame, srf, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=sweeps)
