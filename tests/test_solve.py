@@ -297,3 +297,19 @@ def test_fixed_boundary_names_the_struts_it_cannot_change(thesis, seed_frame):
     assert not rat.converged
     assert rat.report["immovable_struts"] == 2 and rat.report["immovable_targets"] == 2
     assert "2 strut(s) join two nodes the 'fixed' boundary holds in place" in rat.report["reason"]
+
+
+def test_immovable_struts_get_pinned_targets(thesis):
+    """With more targets than the immovable struts need, they get their own targets, held during the solve."""
+    f = hf.tessellate(thesis, cells=(4, 4))
+    stuck = hf.solve.immovable_struts(f, thesis, "fixed")
+    lens = hf.metrics.strut_lengths(f)
+    need = hf.cluster(lens[stuck], None, "cover", 0.1).k
+    rat = hf.rationalize(f, thesis, lengths=need + 2, boundary="fixed", restarts=0)
+    pins = rat.report["pinned_targets"]
+    assert len(pins) == need and stuck.any()
+    for L in lens[stuck]:  # every immovable strut is within tol of a pinned target, which the solve kept
+        assert np.min(np.abs(np.array(pins) - L)) <= 0.1
+        assert np.min(np.abs(rat.targets - L)) <= 0.1
+    np.testing.assert_allclose(hf.metrics.strut_lengths(rat.frame)[stuck], lens[stuck], atol=1e-9)
+    assert hf.rationalize(f, thesis, lengths=need, boundary="fixed", restarts=0).report["pinned_targets"] == []

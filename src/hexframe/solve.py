@@ -101,6 +101,16 @@ def immovable_struts(frame: Frame, surface, boundary: str) -> np.ndarray:
     return held[np.asarray(frame.struts)].all(axis=1)
 
 
+def _pins(stuck_lengths: np.ndarray, lengths, tol: float, cluster_method: str, targets) -> np.ndarray:
+    """Targets to hold for the struts that cannot change length (:func:`immovable_struts`): the fewest that
+    put each of them within ``tol`` (a cover), when the targets are clustered (not given, not ``cover``) and
+    fewer than K are needed; otherwise none (and a failure report says how many would be)."""
+    if targets is not None or cluster_method == "cover" or not stuck_lengths.size:
+        return np.zeros(0)
+    pins = cluster(stuck_lengths, None, "cover", tol).targets
+    return pins if pins.size < int(lengths) else np.zeros(0)
+
+
 def _cover_count(lengths: np.ndarray, tol: float) -> int:
     """The fewest targets that put every length within ``tol`` of one (0 for no lengths)."""
     return cluster(lengths, None, "cover", tol).k if lengths.size else 0
@@ -132,7 +142,14 @@ def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targe
     return t
 
 
-def _initial_clustering(lengths0, lengths, tol, cluster_method, targets) -> Clustering:
+def _initial_clustering(lengths0, lengths, tol, cluster_method, targets, pins=None, stuck=None) -> Clustering:
+    """The starting targets (ascending) and assignment: clustered (the ``pins``, and the lengths of the struts
+    that are not ``stuck`` clustered into the remaining targets), or the given ``targets``."""
+    if targets is None and pins is not None and pins.size:
+        rest = cluster(lengths0[~stuck], int(lengths) - pins.size, cluster_method, tol)
+        tg = np.sort(np.concatenate([pins, rest.targets]))
+        assign = np.argmin(np.abs(lengths0[:, None] - tg[None, :]), axis=1).astype(np.int64)
+        return Clustering(tg, assign, np.append(tg, tg[-1]), f"{rest.method} + pinned")
     if targets is None:
         return cluster(lengths0, None if cluster_method == "cover" else int(lengths), cluster_method, tol)
     tg = np.sort(np.asarray(targets, dtype=np.float64).ravel())
@@ -163,7 +180,7 @@ DEFAULT_SCHEDULE = (
 class _Problem:
     """The free variables of a solve and the map between them and the full vector ``[uvh (3n), targets (K)]``."""
 
-    def __init__(self, frame: Frame, surface, k: int, boundary: str, fix_targets: bool, on_surface: bool):
+    def __init__(self, frame: Frame, surface, k: int, boundary: str, held_targets: np.ndarray, on_surface: bool):
         n = frame.n_nodes
         self.n, self.k, self.surface = n, k, surface
         free = np.ones((n, 3), dtype=bool)
@@ -177,7 +194,7 @@ class _Problem:
         if on_surface:
             free[:, 2] = False
         self.node_free = free
-        mask = np.concatenate([free.ravel(), np.full(k, not fix_targets)])
+        mask = np.concatenate([free.ravel(), ~np.asarray(held_targets, dtype=bool)])
         self.free_idx = np.flatnonzero(mask)
         self.colmap = np.full(mask.size, -1, dtype=np.int64)
         self.colmap[self.free_idx] = np.arange(self.free_idx.size)
@@ -255,7 +272,7 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
     return z, steps
 
 
-def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_targets: bool,
+def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray,
            angles: tuple[float, float], margin: float, precision: float, max_iter: int, reassign: bool,
            schedule, callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
     """Run the continuation stages and the polish; returns x (n,3), uv (n,2), targets, assignment, figures."""
@@ -269,7 +286,7 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_target
     triples = angle_triples(n, frame.struts)
     iters, stages = 0, []
     for si, (w_len, w_ang, on_surface, share) in enumerate(schedule):
-        prob = _Problem(frame, surface, k, boundary, fix_targets, bool(on_surface))
+        prob = _Problem(frame, surface, k, boundary, held_targets, bool(on_surface))
         terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi))
         if reassign and w_len > 1.0:  # stiff stages: freeze the assignment (nearest target now) to stay smooth
             uvh_, tg_ = prob.split(z)
@@ -279,7 +296,7 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_target
         cb = None if callback is None else (
             lambda it, cost, _s=si: callback({"stage": _s, "iteration": it, "cost": cost}))
         settings = LMSettings(max_iter=max(1, int(round(share * max_iter))), ftol=1e-10, xtol=1e-12, gtol=1e-12,
-                              lam0=1e-7, dense_tail=0 if fix_targets else k)
+                              lam0=1e-7, dense_tail=int(np.count_nonzero(~held_targets)))
         res = levenberg_marquardt(fun, z[prob.free_idx], lower=prob.lower, upper=prob.upper, callback=cb,
                                   settings=settings)
         z = prob.full(z, res.x)
@@ -287,7 +304,7 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, fix_target
         stages.append({"length_weight": float(w_len), "angle_weight": float(w_ang), "on_surface": bool(on_surface),
                        "iterations": res.iterations, "cost": res.cost, "reason": res.reason})
         log.debug("rationalize stage %d: %d iterations, cost %.3e, %s", si, res.iterations, res.cost, res.reason)
-    prob = _Problem(frame, surface, k, boundary, fix_targets, False)
+    prob = _Problem(frame, surface, k, boundary, held_targets, False)
     uvh, tg = prob.split(z)
     if reassign and schedule[-1][0] <= 1.0:
         assignment = _assign(positions(surface, uvh)[0], frame.struts, tg)
@@ -416,7 +433,9 @@ def rationalize(
     t_start = time.perf_counter()
     t = _check_settings(frame, lengths, tol, boundary, method, cluster, targets, angles, precision)
     lens0 = metrics.strut_lengths(frame)
-    clus = _initial_clustering(lens0, lengths, t, cluster, targets)
+    stuck = immovable_struts(frame, surface, boundary) if method == "solve" else np.zeros(lens0.size, dtype=bool)
+    pins = _pins(lens0[stuck], lengths, t, cluster, targets)
+    clus = _initial_clustering(lens0, lengths, t, cluster, targets, pins, stuck)
     if method == "thesis":
         from .release import release
 
@@ -438,8 +457,9 @@ def rationalize(
     else:
         current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
         for attempt in range(int(restarts) + 1):
+            held = np.full(clus_a.k, True) if fix_targets else np.isin(clus_a.targets, pins)
             x, uv, tg_all, assign_all, info = _solve(
-                current, surface, clus_a, boundary=boundary, fix_targets=fix_targets, angles=angles, margin=margin,
+                current, surface, clus_a, boundary=boundary, held_targets=held, angles=angles, margin=margin,
                 precision=precision, max_iter=250 if max_iter is None else int(max_iter), reassign=reassign,
                 schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule), callback=callback)
             total_iters += info["iterations"]
@@ -459,7 +479,7 @@ def rationalize(
             current = cand
             lens_c = metrics.strut_lengths(cand)
             if targets is None:
-                clus_a = _initial_clustering(lens_c, lengths, t, cluster, None)
+                clus_a = _initial_clustering(lens_c, lengths, t, cluster, None, pins, stuck)
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
         _, new, tg, assign, info, attempt = best
@@ -467,7 +487,8 @@ def rationalize(
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1,
                  "immovable_struts": int(stuck.sum()),
-                 "immovable_targets": _cover_count(lens0[stuck], t)}
+                 "immovable_targets": _cover_count(lens0[stuck], t),
+                 "pinned_targets": [float(p) for p in pins]}
     report, err, dev, disp = _report(frame, new, surface, tg, assign, t, angles, extra)
     met = report["struts_outside_tol"] == 0 and report["envelope_ok"]
     if method == "thesis":
@@ -483,11 +504,10 @@ def rationalize(
                            f"(worst {report['max_length_error']:.4g})")
             if not report["envelope_ok"]:
                 why.append("quality envelope violated")
-            stuck = report.get("immovable_struts", 0)
-            if stuck:
-                why.append(f"{stuck} strut(s) join two nodes the {boundary!r} boundary holds in place, so their "
-                           f"lengths cannot change, and they alone need {report['immovable_targets']} of the "
-                           f"{tg.size} targets")
+            if report.get("immovable_struts", 0) and not report.get("pinned_targets"):
+                why.append(f"{report['immovable_struts']} strut(s) join two nodes the {boundary!r} boundary holds "
+                           f"in place, so their lengths cannot change, and they alone need "
+                           f"{report['immovable_targets']} of the {tg.size} targets")
             report["reason"] = "; ".join(why)
     report["seconds"] = time.perf_counter() - t_start
     log.info("rationalize(%s): K=%d, max |L-t| %.3g, deviation max %.3g, %s", method, tg.size,
