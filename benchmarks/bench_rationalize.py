@@ -59,24 +59,24 @@ def _kernels(srf, frame) -> None:
          projected, "s", "<= 120 s", "projection from the two kernels, not a run", projected <= 120.0)
 
 
+def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
+    """Time K=3 slide on the thesis case from ``frame`` (plus tessellating it, for the end-to-end figure)."""
+    t0 = time.perf_counter()
+    if include_tessellation:
+        frame = hf.tessellate(srf, layout="thesis", num=50)
+    rep = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="slide").report
+    t = time.perf_counter() - t0
+    emit("rationalize", f"thesis num=50, K=3 slide, {label}", t, "s", "<= 2 s",
+         f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
+         t <= 2.0)
+
+
 def main() -> None:
     srf = hf.load_surface("thesis")
-    t0 = time.perf_counter()
     frame = hf.tessellate(srf, layout="thesis", num=50)
-    rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="slide")
-    t = time.perf_counter() - t0
-    rep = rat.report
-    emit("rationalize", "thesis num=50, K=3 slide, end to end", t, "s", "<= 2 s",
-         f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
-         t <= 2.0)
-    relaxed = hf.relax(frame, srf, "equalize", "slide").frame
-    t0 = time.perf_counter()
-    rat = hf.rationalize(relaxed, srf, lengths=3, tol=0.1, boundary="slide")
-    t = time.perf_counter() - t0
-    rep = rat.report
-    emit("rationalize", "thesis num=50, K=3 slide, from the slide relaxation (as hexframe run)", t, "s", "<= 2 s",
-         f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
-         t <= 2.0)
+    _thesis_k3(srf, frame, "end to end", True)
+    _thesis_k3(srf, hf.relax(frame, srf, "equalize", "slide").frame,
+               "from the slide relaxation (as hexframe run)", False)
     sweeps = 200 if quick() else 2000
     t0 = time.perf_counter()
     seed = hf.rationalize(frame, srf, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=sweeps)
