@@ -314,3 +314,17 @@ def test_connectors_one_stl_per_node_type(tmp_path, capsys):
     stls = sorted((out / "connectors").iterdir())
     assert rc in (0, 1) and len(stls) == s["node_types"]
     assert all(trimesh.load(p).is_watertight for p in stls)
+
+
+def test_auto_lengths_with_a_fixed_boundary_starts_where_the_immovable_struts_allow(tmp_path, capsys):
+    """Fewer targets than the struts between fixed boundary nodes need cannot succeed, so the search skips them."""
+    out = tmp_path / "out"
+    rc, _, _ = _run(capsys, "run", *SMALL, "--boundary", "fixed", "--lengths", "auto", "--out", str(out))
+    s = _summary(out)
+    srf = hf.load_surface("thesis")
+    frame = hf.tessellate(srf, layout="hex", cells=(3, 4))
+    stuck = hf.solve.immovable_struts(frame, srf, "fixed")
+    need = hf.cluster(hf.metrics.strut_lengths(frame)[stuck], None, "cover", 0.1).k
+    tried = [e["lengths"] for e in s["lengths_search"]]
+    assert need > 1 and tried[0] == need and min(tried) == need
+    assert rc == 0 and s["ok"]  # measured: K = 6, 7, 8 miss, 9 succeeds

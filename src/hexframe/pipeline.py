@@ -625,8 +625,16 @@ def run(surface: str | NurbsSurface, settings: Settings | None = None, *, surfac
 
 
 def _auto_lengths(relaxed, srf, s, callback, search):
-    """Fewest K with success: doubling from 1 (capped at the relaxed frame's variations), then bisection."""
-    cap = max(1, metrics.variations(metrics.strut_lengths(relaxed), s.tol))
+    """Fewest K with success: doubling (capped at the relaxed frame's variations), then bisection. The search
+    starts at the number of targets the struts the boundary mode makes immovable need on their own (fewer
+    cannot succeed), or at 1."""
+    from .cluster import cluster
+    from .solve import immovable_struts
+
+    lengths = metrics.strut_lengths(relaxed)
+    cap = max(1, metrics.variations(lengths, s.tol))
+    stuck = immovable_struts(relaxed, srf, s.boundary) if s.method == "solve" else np.zeros(lengths.size, bool)
+    need = cluster(lengths[stuck], None, "cover", s.tol).k if stuck.any() else 0
     tried: dict[int, tuple] = {}
 
     def attempt(k):
@@ -635,7 +643,8 @@ def _auto_lengths(relaxed, srf, s, callback, search):
             search.append(tried[k][4])
         return tried[k]
 
-    lo, k = 0, 1  # lo: largest K known to fail
+    lo = max(need - 1, 0)  # largest K known to fail
+    k = min(max(need, 1), cap)
     while True:
         if attempt(k)[3]["ok"]:
             break
