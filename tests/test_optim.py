@@ -73,3 +73,18 @@ def test_ldl_refactor_reuses_the_analysis_for_the_same_pattern():
     np.testing.assert_allclose(2.0 * a @ first.solve(rhs), rhs, atol=1e-12)
     np.testing.assert_allclose(b @ other.solve(np.column_stack([rhs, 2 * rhs])), np.column_stack([rhs, 2 * rhs]),
                                atol=1e-12)
+
+
+@pytest.mark.parametrize("upper", [True, False])
+def test_shifted_matrix_adds_the_diagonal_even_where_none_is_stored(upper):
+    from hexframe.optim import _Shifted
+
+    a = sp.random(30, 30, 0.1, random_state=3)
+    a = (a @ a.T).tocsc()
+    a = sp.csc_matrix(a.toarray() * (np.arange(30) % 4 != 0)[:, None] * (np.arange(30) % 4 != 0)[None, :])
+    assert np.count_nonzero(a.diagonal()) < 30  # every fourth row and column empty: no diagonal entry there
+    shifted = _Shifted(a, upper)
+    for shift in (np.linspace(1.0, 2.0, 30), np.full(30, 1e-3)):
+        want = a.toarray() + np.diag(shift)
+        got = shifted.with_shift(shift).toarray()
+        np.testing.assert_array_equal(got, np.triu(want) if upper else want)

@@ -109,26 +109,56 @@ def _upper(a: sp.spmatrix) -> sp.csc_matrix:
 class LDL:
     """Sparse LDL^T factorisation of a symmetric positive definite (n, n) matrix (qdldl, AMD ordering);
     ``solve(b)`` takes b (n,) or (n, k). ``refactor(a)`` re-uses the ordering and symbolic analysis when ``a``
-    has the same upper-triangle pattern (qdldl's ``update``, about half the cost of a fresh factorisation)."""
+    has the same upper-triangle pattern (qdldl's ``update``, 0.4x the cost of a fresh factorisation on the
+    thesis case). ``a`` may be the full matrix or, with ``upper=True``, its upper triangle as from
+    :func:`_upper`."""
 
-    def __init__(self, a: sp.csc_matrix):
-        upper = _upper(a)
-        self._pattern = (upper.indptr, upper.indices)
-        self._solver = qdldl.Solver(upper, upper=True)
+    def __init__(self, a: sp.spmatrix, upper: bool = False):
+        u = a if upper else _upper(a)
+        self._pattern = (u.indptr, u.indices)
+        self._solver = qdldl.Solver(u, upper=True)
 
-    def refactor(self, a: sp.csc_matrix) -> LDL:
+    def refactor(self, a: sp.spmatrix, upper: bool = False) -> LDL:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
-        upper = _upper(a)
+        u = a if upper else _upper(a)
         ptr, ind = self._pattern
-        if np.array_equal(upper.indptr, ptr) and np.array_equal(upper.indices, ind):
-            self._solver.update(upper, upper=True)
+        if np.array_equal(u.indptr, ptr) and np.array_equal(u.indices, ind):
+            self._solver.update(u, upper=True)
             return self
-        return LDL(a)
+        return LDL(u, upper=True)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         if b.ndim == 1:
             return self._solver.solve(b)
         return np.column_stack([self._solver.solve(np.ascontiguousarray(b[:, j])) for j in range(b.shape[1])])
+
+
+class _Shifted:
+    """A symmetric sparse matrix A and A + diag(shift) for many shifts, without re-forming the sparse sum: the
+    upper triangle (what LDL^T reads) or the full matrix (what SuperLU and CG read) with its diagonal entries
+    located once."""
+
+    def __init__(self, a: sp.csc_matrix, upper: bool):
+        m = _upper(a) if upper else sp.csc_matrix(a)
+        m.sort_indices()
+        n = m.shape[0]
+        col = np.repeat(np.arange(n), np.diff(m.indptr))
+        on_diag = np.flatnonzero(m.indices == col)
+        if on_diag.size < n:  # columns with no diagonal entry (all-zero Jacobian columns): store explicit zeros
+            missing = np.setdiff1d(np.arange(n), col[on_diag])
+            coo = sp.coo_matrix((np.concatenate([m.data, np.zeros(missing.size)]),
+                                 (np.concatenate([m.indices, missing]), np.concatenate([col, missing]))),
+                                shape=m.shape)
+            m = coo.tocsc()  # no duplicates, and COO -> CSC keeps the explicit zeros
+            m.sort_indices()
+            col = np.repeat(np.arange(n), np.diff(m.indptr))
+            on_diag = np.flatnonzero(m.indices == col)
+        self.matrix, self._diag_pos, self._diag = m, on_diag, m.data[on_diag].copy()
+
+    def with_shift(self, shift: np.ndarray) -> sp.csc_matrix:
+        """A + diag(shift); the returned matrix is re-used by the next call."""
+        self.matrix.data[self._diag_pos] = self._diag + shift
+        return self.matrix
 
 
 class _Factors:
@@ -139,8 +169,9 @@ class _Factors:
         self.ldl: LDL | None = None
 
     def __call__(self, a: sp.csc_matrix):
+        """Factorise ``a``: its upper triangle for "ldl", the full matrix for "lu"."""
         if self.cfg.solver == "ldl":
-            self.ldl = LDL(a) if self.ldl is None else self.ldl.refactor(a)
+            self.ldl = LDL(a, upper=True) if self.ldl is None else self.ldl.refactor(a, upper=True)
             return self.ldl
         options = {"SymmetricMode": True} if self.cfg.permc_spec == "MMD_AT_PLUS_A" else {}
         return splu(a, permc_spec=self.cfg.permc_spec, options=options)
@@ -161,32 +192,32 @@ class _NormalEquations:
         self.n, self.free, self.cfg, self.factors = n, free, cfg, factors
         self.d = diag[free]
         self.eps = 1e-15 * (1.0 + self.d.max(initial=0.0))
-        self.normal = (jf.T @ jf).tocsc()
+        normal = (jf.T @ jf).tocsc()
         self.g = -(jf.T @ r)
         self.nt = int(np.sum(free >= n - cfg.dense_tail)) if cfg.dense_tail and cfg.solver != "cg" else 0
+        self.ns = free.size - self.nt  # free is ascending: the tail variables come last
         if self.nt:
-            ns = free.size - self.nt  # free is ascending: the tail variables come last
-            a = self.normal.tocsr()
-            self.a11 = a[:ns, :ns].tocsc()
-            self.a12 = a[:ns, ns:].toarray()
-            self.a22 = a[ns:, ns:].toarray()
+            a = normal.tocsr()
+            self.a12 = a[:self.ns, self.ns:].toarray()
+            self.a22 = a[self.ns:, self.ns:].toarray()
+            normal = a[:self.ns, :self.ns].tocsc()
+        self.sparse = _Shifted(normal, upper=cfg.solver == "ldl")
 
     def solve(self, lam: float) -> np.ndarray:
         """The step for damping ``lam``: (n,), zero for the held variables."""
         shift = lam * self.d + self.eps
+        ns, g = self.ns, self.g
+        a = self.sparse.with_shift(shift[:ns])
         dx = np.zeros(self.n)
         if self.cfg.solver == "cg":
-            a = (self.normal + sp.diags(shift)).tocsr()
-            dx[self.free], _ = cg(a, self.g, rtol=self.cfg.cg_rtol, maxiter=self.cfg.cg_maxiter,
+            dx[self.free], _ = cg(a, g, rtol=self.cfg.cg_rtol, maxiter=self.cfg.cg_maxiter,
                                   M=sp.diags(1.0 / a.diagonal()))
             return dx
+        factor = self.factors(a)
         if self.nt == 0:
-            dx[self.free] = self.factors((self.normal + sp.diags(shift, format="csc")).tocsc()).solve(self.g)
+            dx[self.free] = factor.solve(g)
             return dx
-        ns = self.free.size - self.nt
-        g = self.g
-        lu = self.factors((self.a11 + sp.diags(shift[:ns], format="csc")).tocsc())
-        y = lu.solve(np.column_stack([g[:ns], self.a12]))
+        y = factor.solve(np.column_stack([g[:ns], self.a12]))
         schur = self.a22 + np.diag(shift[ns:]) - self.a12.T @ y[:, 1:]
         x2 = np.linalg.solve(schur, g[ns:] - self.a12.T @ y[:, 0])
         dx[self.free[:ns]] = y[:, 0] - y[:, 1:] @ x2
