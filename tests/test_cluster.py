@@ -98,3 +98,11 @@ def test_empty_and_nonfinite():
         cluster([], 2)
     with pytest.raises(hf.SettingsError):
         cluster([1.0, np.nan], 1)
+
+
+def test_cover_count():
+    from hexframe.cluster import cover_count
+
+    lengths = np.array([1.0, 1.05, 1.3, 2.0, 2.19, 2.21])  # {1.0, 1.05}, {1.3}, {2.0, 2.19}, {2.21}: 2.0-2.21 > 0.2
+    assert cover_count(lengths, 0.1) == hf.cluster(lengths, None, "cover", 0.1).k == 4
+    assert cover_count(np.zeros(0), 0.1) == 0

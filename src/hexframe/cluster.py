@@ -33,7 +33,7 @@ from .checks import positive_int, positive_number
 from .errors import SettingsError
 from .metrics import variation_groups
 
-__all__ = ["Clustering", "cluster", "kmeans_1d", "CLUSTER_METHODS"]
+__all__ = ["Clustering", "cluster", "cover_count", "kmeans_1d", "CLUSTER_METHODS"]
 
 CLUSTER_METHODS = ("sort", "range", "kmeans", "cover")
 
@@ -234,3 +234,9 @@ def cluster(lengths: np.ndarray, k: int | None = None, method: str = "kmeans", t
     targets = np.where(counts > 0, sums / np.maximum(counts, 1), left + 0.5 * width)
     edges = np.append(left, hi)
     return Clustering(targets, label, edges, method)
+
+
+def cover_count(lengths: np.ndarray, tol: float) -> int:
+    """The fewest targets that put every length within ``tol`` of one (``cover``'s K; 0 for no lengths)."""
+    lengths = np.asarray(lengths, dtype=np.float64)
+    return cluster(lengths, None, "cover", tol).k if lengths.size else 0

@@ -628,13 +628,13 @@ def _auto_lengths(relaxed, srf, s, callback, search):
     """Fewest K with success: doubling (capped at the relaxed frame's variations), then bisection. The search
     starts at the number of targets the struts the boundary mode makes immovable need on their own (fewer
     cannot succeed), or at 1."""
-    from .cluster import cluster
+    from .cluster import cover_count
     from .solve import immovable_struts
 
     lengths = metrics.strut_lengths(relaxed)
     cap = max(1, metrics.variations(lengths, s.tol))
     stuck = immovable_struts(relaxed, srf, s.boundary) if s.method == "solve" else np.zeros(lengths.size, bool)
-    need = cluster(lengths[stuck], None, "cover", s.tol).k if stuck.any() else 0
+    need = cover_count(lengths[stuck], s.tol)
     tried: dict[int, tuple] = {}
 
     def attempt(k):

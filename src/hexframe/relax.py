@@ -9,8 +9,8 @@ Two methods:
 ``equalize``
     A bounded Levenberg-Marquardt least-squares fit of every strut length to one common length (a free
     variable, or the user's ``target_length``) over the parameters of every movable node, with the quality
-    envelope (node angles, convex and non-inverted cells, nodes inside the domain) held by hinge penalties of
-    increasing weight and by bounds.
+    envelope (node angles, convex and non-inverted cells, nodes inside the domain): a feasibility phase and an
+    exterior-penalty warm start reach it, barriers of decreasing weight then hold it, bounds keep the domain.
 """
 
 from __future__ import annotations
@@ -354,7 +354,7 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
     is strictly inside the envelope (``target`` itself if it is inside); ``inside`` must be.
 
     The 0.9 keeps the barrier phase off the envelope's edge: started on it (slack ~1e-9) every step was rejected
-    on the fixed thesis case (std stuck at 10.4 mm; 3.69 mm with the back-off).
+    on the fixed thesis case with a 6-degree warm start (std stuck at 10.4 mm; 3.69 mm with the back-off).
     """
     if prob.strictly_inside(target):
         return target
@@ -420,10 +420,10 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
     else:
         # 2. warm starts: from the start, equal lengths under an exterior envelope penalty of rising weight (it
-        # may end slightly outside); then the furthest point towards it on the segment from the feasible point
-        # that is still strictly inside. The barriers alone stall near the feasible point (many active bounds).
-        # Where this lands is sensitive to how far inside the penalty aims, so several margins are tried, each
-        # with its own iteration budget, and the feasible result with the most equal lengths is kept.
+        # may end slightly outside); then 0.9 of the way to the furthest point towards it on the segment from the
+        # feasible point that is still strictly inside. The barriers alone stall near the feasible point (many
+        # active bounds). Each margin in warm_starts is one attempt with its own iteration budget; the feasible
+        # result with the most equal lengths is kept.
         x_feasible = x.copy()
         best = None
         for pen_margin in warm_starts:

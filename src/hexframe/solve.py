@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from . import metrics
 from .checks import angle_range, positive_int, positive_number
-from .cluster import CLUSTER_METHODS, Clustering, cluster
+from .cluster import CLUSTER_METHODS, Clustering, cluster, cover_count
 from .errors import SettingsError
 from .frame import Frame
 from .optim import LDL, LMSettings, levenberg_marquardt
@@ -109,11 +109,6 @@ def _pins(stuck_lengths: np.ndarray, lengths, tol: float, cluster_method: str, t
         return np.zeros(0)
     pins = cluster(stuck_lengths, None, "cover", tol).targets
     return pins if pins.size < int(lengths) else np.zeros(0)
-
-
-def _cover_count(lengths: np.ndarray, tol: float) -> int:
-    """The fewest targets that put every length within ``tol`` of one (0 for no lengths)."""
-    return cluster(lengths, None, "cover", tol).k if lengths.size else 0
 
 
 def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targets, angles, precision):
@@ -487,7 +482,7 @@ def rationalize(
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1,
                  "immovable_struts": int(stuck.sum()),
-                 "immovable_targets": _cover_count(lens0[stuck], t),
+                 "immovable_targets": cover_count(lens0[stuck], t),
                  "pinned_targets": [float(p) for p in pins]}
     report, err, dev, disp = _report(frame, new, surface, tg, assign, t, angles, extra)
     met = report["struts_outside_tol"] == 0 and report["envelope_ok"]
