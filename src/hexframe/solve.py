@@ -91,13 +91,7 @@ def slide_roles(frame: Frame, surface) -> np.ndarray:
 def immovable_struts(frame: Frame, surface, boundary: str) -> np.ndarray:
     """Struts whose two end nodes ``boundary`` holds in place entirely (no parameter free): their lengths cannot
     change, so each needs a target within tol of its present length. (m,) bool."""
-    b = np.asarray(frame.boundary, dtype=bool)
-    if boundary == "fixed":
-        held = b
-    elif boundary == "slide":
-        held = b & ~slide_roles(frame, surface).any(axis=1)
-    else:
-        held = np.zeros(frame.n_nodes, dtype=bool)
+    held = held_parameters(frame, surface, boundary).all(axis=1)  # both (u, v) held (h is then held too)
     return held[np.asarray(frame.struts)].all(axis=1)
 
 
