@@ -252,19 +252,19 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("slide", 1.0, 80), ("free", 0.1, 15)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     """Issue 3's bar for slide (std <= 1 mm, <= 80 variations) and, with a free boundary, close to one length
-    (measured 0.567 mm / 52 and 0.002 mm / 1; docs/relax.md). The free bound leaves room for round-off: the LM
+    (measured 0.522 mm / 49 and 0.003 mm / 1; docs/relax.md). The free bound leaves room for round-off: the LM
     path is sensitive to it, and a different LDL^T ordering gave 0.038 mm / 7 on the same case."""
     after = thesis_results[boundary].report["after"]
     assert after["std"] <= std_bar and after["variations"] <= var_bar
 
 
 def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
-    """Fixed boundary: 3.47 mm / 154 variations measured (docs/relax.md); the variations bar (<= 200) is met.
-    Other margins and a different LDL^T ordering gave 3.68-3.73 mm, hence the 3.8 mm bound."""
+    """Fixed boundary: 3.28 mm / 153 variations measured (docs/relax.md); the variations bar (<= 200) is met.
+    Other margins, schedules and a different LDL^T ordering gave up to 3.73 mm, hence the 3.8 mm bound."""
     after = thesis_results["fixed"].report["after"]
     assert after["std"] <= 3.8 and after["variations"] <= 200
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.47 mm (<= 3.0 asked); docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.28 mm (<= 3.0 asked); docs/relax.md")
 def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0

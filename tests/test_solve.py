@@ -142,7 +142,7 @@ def test_thesis_k3_slide_quality_bar(thesis, seed_frame):
 
 def test_thesis_k1_free_quality_bar(thesis, seed_frame):
     """One strut length for the whole frame, as `hexframe run --boundary free --lengths 1` does it: relax with a
-    free boundary (std 0.002 mm), then solve onto one target; measured: exact and on the surface (docs)."""
+    free boundary (std 0.003 mm), then solve onto one target; measured: exact and on the surface (docs)."""
     relaxed = hf.relax(seed_frame, thesis, "equalize", "free").frame
     rat = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="free")
     rep = rat.report

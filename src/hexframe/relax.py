@@ -42,9 +42,10 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
-_BARRIER_WEIGHTS = (1.0, 0.1, 0.01)  # mm: weights of the envelope barriers in the successive phases
+_BARRIER_WEIGHTS = (1.0, 0.1, 0.01, 0.001)  # mm: weights of the envelope barriers in the successive phases
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
+_BARRIER_ITER = 60  # iterations at most per barrier weight: the first phase used to take the whole budget
 _BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the barrier phase starts
 
 
@@ -441,7 +442,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             for weight in _BARRIER_WEIGHTS:
                 if total >= limit:
                     break
-                res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight)
+                res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight, _BARRIER_ITER)
                 reason, converged = res.reason, res.converged
             r_len, _ = prob._lengths(x, prob._measure(x))
             spread = float(r_len @ r_len)
