@@ -36,7 +36,7 @@ def _kernels(srf, frame) -> None:
     """Time one LM iteration's kernels on ``frame``: residuals + Jacobian, and one sparse LU of J^T J + lam D."""
     n = frame.n_nodes
     clus = hf.cluster(hf.metrics.strut_lengths(frame), 3)
-    prob = hs._Problem(frame, srf, 3, "free", False, False)
+    prob = hs._Problem(frame, srf, 3, "free", np.zeros(3, dtype=bool), False)
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), 3, 1.0, 1.0, 50.0, np.radians(61.0),
                   np.radians(164.0))
     z = np.concatenate([np.column_stack([frame.uv, np.zeros(n)]).ravel(), clus.targets])
