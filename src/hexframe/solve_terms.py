@@ -126,18 +126,18 @@ def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     c = np.clip(np.einsum("ij,ij->i", u1, u2), -1.0, 1.0)
     theta = np.arccos(c)
     viol = theta - np.clip(theta, t.angle_lo, t.angle_hi)
-    active = viol != 0.0
-    # d theta / d c = -1 / sin(theta), bounded away from the straight and folded angles
-    scale = np.where(active, -t.w_angle / np.maximum(np.sqrt(1.0 - c * c), 1e-3), 0.0)
     r = t.w_angle * viol
+    act = np.flatnonzero(viol != 0.0)  # Jacobian rows only where the hinge is active (elsewhere they are zero)
+    i, j, k, c, u1, u2, l1, l2 = i[act], j[act], k[act], c[act], u1[act], u2[act], l1[act], l2[act]
+    # d theta / d c = -1 / sin(theta), bounded away from the straight and folded angles
+    scale = -t.w_angle / np.maximum(np.sqrt(1.0 - c * c), 1e-3)
     g1 = (u2 - c[:, None] * u1) / l1[:, None] * scale[:, None]  # d r / d x_j
     g2 = (u1 - c[:, None] * u2) / l2[:, None] * scale[:, None]  # d r / d x_k
     gi = -(g1 + g2)
     vi = np.einsum("si,sij->sj", gi, dx[i])
     vj = np.einsum("si,sij->sj", g1, dx[j])
     vk = np.einsum("si,sij->sj", g2, dx[k])
-    a = i.size
-    rows = np.repeat(np.arange(a), 9)
+    rows = np.repeat(act, 9)
     cols = np.column_stack([_node_cols(i), _node_cols(j), _node_cols(k)])
     vals = np.column_stack([vi, vj, vk])
     return r, rows, cols.ravel(), vals.ravel()
