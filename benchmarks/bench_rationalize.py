@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import hexframe as hf
-from common import emit, peak_rss_mb, quick
+from common import emit, peak_rss_mb, quick, reference_note
 from hexframe import solve as hs
 from hexframe.optim import LDL
 from hexframe.solve_terms import Terms, angle_triples
@@ -56,7 +56,7 @@ def _kernels(srf, frame) -> None:
     emit("rationalize", f"{n:,} nodes: one sparse LDL^T (qdldl, AMD)", t_ldl, "s", "",
          f"{a11.shape[0]:,} unknowns, {a11.nnz:,} entries", None)
     emit("rationalize", f"{n:,} nodes: projected whole solve (250 it x 1.5 x (evaluation + factorisation))",
-         projected, "s", "<= 120 s", "projection from the two kernels, not a run", projected <= 120.0)
+         projected, "s", "<= 120 s", reference_note("projection from the two kernels, not a run"), projected <= 120.0)
 
 
 def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
@@ -67,8 +67,8 @@ def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
     rep = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="slide").report
     t = time.perf_counter() - t0
     emit("rationalize", f"thesis num=50, K=3 slide, {label}", t, "s", "<= 2 s",
-         f"converged={rep['converged']}, {rep['iterations']} it, deviation max {rep['deviation_max']:.3g} mm",
-         t <= 2.0)
+         reference_note(f"converged={rep['converged']}, {rep['iterations']} it, deviation max "
+                        f"{rep['deviation_max']:.3g} mm"), t <= 2.0)
 
 
 def main() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 import hexframe as hf
-from common import emit, peak_rss_mb, quick
+from common import emit, peak_rss_mb, quick, reference_note
 
 
 def _thesis_case(srf) -> None:
@@ -17,7 +17,7 @@ def _thesis_case(srf) -> None:
     emit("relax", "thesis method, thesis case: variations at 0.1 mm", rep["after"]["variations"], "count",
          f"< {rep['before']['variations']} (start)", "seed 437 -> 316", rep["after"]["variations"] <
          rep["before"]["variations"])
-    emit("relax", "thesis method, thesis case: time", t, "s", "", "", None)
+    emit("relax", "thesis method, thesis case: time", t, "s", "", reference_note(), None)
     for boundary, std_bar, var_bar in (("fixed", 3.0, 200), ("slide", 1.0, 80), ("free", None, None)):
         t0 = time.perf_counter()
         res = hf.relax(frame, srf, method="equalize", boundary=boundary)
@@ -25,7 +25,7 @@ def _thesis_case(srf) -> None:
         after = res.report["after"]
         ok = res.report["envelope_ok"]
         emit("relax", f"equalize/{boundary}, thesis case: time ({res.report['iterations']} iterations)", t, "s",
-             "<= 1 s", "", t <= 1.0)
+             "<= 1 s", reference_note(), t <= 1.0)
         emit("relax", f"equalize/{boundary}, thesis case: strut-length std", after["std"], "mm",
              "" if std_bar is None else f"<= {std_bar} mm", f"start {res.report['before']['std']:.2f} mm",
              None if std_bar is None else (after["std"] <= std_bar and ok))
@@ -54,7 +54,7 @@ def _scaling(srf) -> None:
         rep = res.report
         emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes, capped at {iters} iterations (converged: "
              f"{rep['converged']}; envelope {rep['envelope_ok']}; std {rep['before']['std']:.3f} -> "
-             f"{rep['after']['std']:.3f} mm)", t, "s", "<= 60 s for a whole run", "",
+             f"{rep['after']['std']:.3f} mm)", t, "s", "<= 60 s for a whole run", reference_note(),
              bool(rep["converged"]) and t <= 60.0)
         peak = peak_rss_mb()
         emit("relax", f"equalize, peak memory, {frame.n_nodes:,} nodes", peak, "MB", "<= 2048 MB", "", peak <= 2048)

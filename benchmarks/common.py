@@ -7,12 +7,16 @@ script's own) and prints the table. Benchmarks never fail the build; they report
 
 from __future__ import annotations
 
+import functools
 import json
 import resource
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
+
+import numpy as np
+from scipy.interpolate import NdBSpline
 
 
 def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
@@ -41,3 +45,20 @@ def emit(bench: str, case: str, value: float, unit: str, target: str = "", refer
 def quick() -> bool:
     """True when run with --quick (smaller sizes, for a smoke run in tests)."""
     return "--quick" in sys.argv
+
+
+@functools.cache
+def machine_reference() -> float:
+    """Seconds scipy's NdBSpline takes for 10^6 points of a cubic 10 x 10 surface (best of 3): the same-run
+    reference printed beside timed rows, since this machine's speed drifts by about 2x during a day."""
+    rng = np.random.default_rng(0)
+    knots = np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, 8), np.ones(3)])
+    spline = NdBSpline((knots, knots), rng.random((10, 10, 4)), 3)
+    uv = rng.random((1_000_000, 2))
+    return best_time(lambda: spline(uv))[0]
+
+
+def reference_note(extra: str = "") -> str:
+    """``extra`` and the machine reference, for the reference column of a timed row."""
+    ref = f"machine ref {machine_reference():.3f} s (NdBSpline 10^6 pts)"
+    return f"{extra}; {ref}" if extra else ref
