@@ -472,7 +472,6 @@ def rationalize(
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
         _, new, tg, assign, info, attempt = best
-        stuck = immovable_struts(frame, surface, boundary)
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1,
                  "immovable_struts": int(stuck.sum()),
