@@ -313,3 +313,34 @@ def test_immovable_struts_get_pinned_targets(thesis):
         assert np.min(np.abs(rat.targets - L)) <= 0.1
     np.testing.assert_allclose(hf.metrics.strut_lengths(rat.frame)[stuck], lens[stuck], atol=1e-9)
     assert hf.rationalize(f, thesis, lengths=need, boundary="fixed", restarts=0).report["pinned_targets"] == []
+
+
+def test_polish_restores_angles_outside_the_envelope_and_keeps_the_lengths():
+    """A node pushed towards the midpoint of two neighbours (one angle 173 deg), every strut held at its bent length:
+    the length equations alone are already met, so only the envelope repair moves anything; it brings the angle
+    back inside while every strut keeps its length (the system is underdetermined)."""
+    import sys
+
+    hs = sys.modules["hexframe.solve"]
+    srf = examples.plane((4 * np.sqrt(3.0) * 100.0, 6.5 * 100.0))
+    f = hf.tessellate(srf, cells=(4, 4))
+    inner = np.flatnonzero(~f.boundary)
+    node = inner[len(inner) // 2]
+    uv = f.uv.copy()
+    nb = f.struts[(f.struts == node).any(axis=1)].ravel()
+    nb = nb[nb != node]
+    uv[node] += 0.9 * (0.5 * (uv[nb[0]] + uv[nb[1]]) - uv[node])
+    bent = f.with_nodes(srf.evaluate(uv[:, 0], uv[:, 1]), uv)
+    assert np.nanmax(hf.metrics.node_angles(bent.nodes, bent.struts)) > 170.0
+    lens = hf.metrics.strut_lengths(bent)
+    m, k = f.n_struts, f.n_struts  # one target per strut: its bent length
+    prob = hs._Problem(bent, srf, k, "fixed", np.ones(k, dtype=bool), False)
+    z = np.concatenate([np.column_stack([bent.uv, np.zeros(f.n_nodes)]).ravel(), lens])
+    triples = st.angle_triples(f.n_nodes, f.struts)
+    repair = st.Terms(f.n_nodes, f.struts, triples, k, 1.0, 1.0, 100.0, np.radians(61.0), np.radians(164.0))
+    z, _ = hs._polish(prob, z, f.struts, np.arange(m), 1e-4, repair, np.radians(1.0))
+    uvh, tg = prob.split(z)
+    x = st.positions(srf, uvh)[0]
+    np.testing.assert_allclose(hf.metrics.lengths(x, f.struts), lens, atol=1e-5)
+    ang = hf.metrics.node_angles(x, f.struts)
+    assert np.nanmin(ang) >= 60.0 and np.nanmax(ang) <= 165.0

@@ -222,37 +222,76 @@ def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndar
     return fun
 
 
+def _hinge_rows(repair: Terms, x: np.ndarray, dx: np.ndarray, held: np.ndarray, slack: float
+                ) -> tuple[np.ndarray, ...]:
+    """The active node-angle hinges of ``repair`` (inner bounds, weight in mm per radian) among the angles being
+    repaired, as equations ``(r, rows, cols, vals)`` numbered from 0 over those angles only. ``held`` (a,) bool
+    is updated in place: every angle more than ``slack`` radians beyond an inner bound (outside the envelope)
+    joins it and stays, so that a repaired angle is not pushed back out by the next length step."""
+    r, rows, cols, vals = angle(repair, x, dx)
+    held |= np.abs(r) > repair.w_angle * slack
+    act = np.flatnonzero(held & (r != 0.0))
+    renum = np.full(r.size, -1, dtype=np.int64)
+    renum[act] = np.arange(act.size)
+    keep = renum[rows] >= 0
+    return r[act], renum[rows[keep]], cols[keep], vals[keep]
+
+
 def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.ndarray, precision: float,
-            max_steps: int = 30) -> tuple[np.ndarray, int]:
-    """Gauss-Newton on the length equations alone, targets held: minimum-norm steps (Marquardt metric)."""
+            repair: Terms | None = None, slack: float = 0.0, max_steps: int = 30) -> tuple[np.ndarray, int]:
+    """Gauss-Newton on the length equations, targets held: minimum-norm steps (Marquardt metric).
+
+    With ``repair`` (the solve's inner angle bounds and a weight in mm per radian), every node angle that is or
+    gets outside the envelope (more than ``slack`` radians beyond an inner bound) joins the equations, pulled to
+    its inner bound, and steps are accepted by the worst of the length error and how far any angle is outside
+    the envelope (mm): a pass that ends with a few angles just outside, or whose length steps would push some
+    out, is restored without giving up the lengths (the system stays underdetermined, 3 unknowns per node).
+    While no angle leaves the envelope it is the lengths alone.
+    """
     t1 = Terms(prob.n, struts, np.zeros((0, 3), dtype=np.int64), prob.k)
     steps = 0
+    none = (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    held = np.zeros(0 if repair is None else repair.triples.shape[0], dtype=bool)
+
+    def hinges(x, dx, mask=None):
+        return _hinge_rows(repair, x, dx, held if mask is None else mask, slack) if repairing else none
+
+    def outside(r_hinge):  # envelope violation, mm
+        return max(np.max(np.abs(r_hinge), initial=0.0) - repair.w_angle * slack, 0.0) if repairing else 0.0
+
+    def worst_at(zz):  # the merit: worst length error, or how far an angle is outside the envelope (mm)
+        ut, tt = prob.split(zz)
+        xt, dxt = positions(prob.surface, ut)
+        err = np.max(np.abs(metrics.lengths(xt, struts) - tt[assignment]), initial=0.0)
+        return max(err, outside(hinges(xt, dxt, held.copy())[0]))
+
+    repairing = repair is not None
     for steps in range(1, max_steps + 1):
         uvh, tg = prob.split(z)
         x, dx = positions(prob.surface, uvh)
         r, rows, cols, vals = length(t1, x, dx, tg, assignment)
-        if np.max(np.abs(r)) <= 1e-2 * precision:
+        ra, rowa, cola, vala = hinges(x, dx)
+        violation = outside(ra)
+        if np.max(np.abs(r)) <= 1e-2 * precision and violation == 0.0:
             return z, steps - 1
         zr = z[prob.free_idx]
         movable = ~((zr <= prob.lower) | (zr >= prob.upper))
         cmap = prob.colmap.copy()
         cmap[prob.free_idx[~movable]] = -1
         cmap[3 * prob.n:] = -1  # targets held: the equations' Jacobian stays as sparse as the strut graph
-        _, jac = assemble([(r, rows, cols, vals)], prob.free_idx.size, cmap)
+        worst = max(np.max(np.abs(r)), violation)
+        r, jac = assemble([(r, rows, cols, vals), (ra, rowa, cola, vala)], prob.free_idx.size, cmap)
         colsq = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()
         dinv = np.where(colsq > 0, 1.0 / np.maximum(colsq, 1e-300), 0.0)
         a = (jac @ sp.diags(dinv) @ jac.T).tocsc()
         a = a + sp.identity(a.shape[0], format="csc") * (1e-12 * max(a.diagonal().max(initial=0.0), 1e-300))
         y = LDL(a).solve(-r)
         dz = dinv * (jac.T @ y)
-        worst = np.max(np.abs(r))
         step = 1.0
-        for _ in range(12):  # backtrack: accept the first step that lowers the worst length error
+        for _ in range(12):  # backtrack: accept the first step that lowers the worst error
             trial = z.copy()
             trial[prob.free_idx] = np.clip(zr + step * dz, prob.lower, prob.upper)
-            ut, tt = prob.split(trial)
-            rt = metrics.lengths(positions(prob.surface, ut)[0], struts) - tt[assignment]
-            if np.max(np.abs(rt)) < worst:
+            if worst_at(trial) < worst:
                 break
             step *= 0.5
         else:
@@ -297,7 +336,8 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
     uvh, tg = prob.split(z)
     if reassign and schedule[-1][0] <= 1.0:
         assignment = _assign(positions(surface, uvh)[0], frame.struts, tg)
-    z, polish_steps = _polish(prob, z, frame.struts, assignment, precision)
+    repair = Terms(n, frame.struts, triples, k, 1.0, 1.0, float(np.mean(tg)), float(lo), float(hi))
+    z, polish_steps = _polish(prob, z, frame.struts, assignment, precision, repair, np.radians(margin))
     uvh, tg = prob.split(z)
     x, _ = positions(surface, uvh)
     info = {"iterations": iters, "polish_steps": polish_steps, "stages": stages}
