@@ -250,14 +250,14 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
     """
     t1 = Terms(prob.n, struts, np.zeros((0, 3), dtype=np.int64), prob.k)
     steps = 0
-    none = (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
-    held = np.zeros(0 if repair is None else repair.triples.shape[0], dtype=bool)
+    no_rows = (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    held = np.zeros(0 if repair is None else repair.triples.shape[0], dtype=bool)  # the angles being repaired
 
-    def hinges(x, dx, mask=None):
-        return _hinge_rows(repair, x, dx, held if mask is None else mask, slack) if repairing else none
+    def hinges(x, dx, mask):
+        return no_rows if repair is None else _hinge_rows(repair, x, dx, mask, slack)
 
     def outside(r_hinge):  # envelope violation, mm
-        return max(np.max(np.abs(r_hinge), initial=0.0) - repair.w_angle * slack, 0.0) if repairing else 0.0
+        return 0.0 if repair is None else max(np.max(np.abs(r_hinge), initial=0.0) - repair.w_angle * slack, 0.0)
 
     def worst_at(zz):  # the merit: worst length error, or how far an angle is outside the envelope (mm)
         ut, tt = prob.split(zz)
@@ -265,12 +265,11 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
         err = np.max(np.abs(metrics.lengths(xt, struts) - tt[assignment]), initial=0.0)
         return max(err, outside(hinges(xt, dxt, held.copy())[0]))
 
-    repairing = repair is not None
     for steps in range(1, max_steps + 1):
         uvh, tg = prob.split(z)
         x, dx = positions(prob.surface, uvh)
         r, rows, cols, vals = length(t1, x, dx, tg, assignment)
-        ra, rowa, cola, vala = hinges(x, dx)
+        ra, rowa, cola, vala = hinges(x, dx, held)
         violation = outside(ra)
         if np.max(np.abs(r)) <= 1e-2 * precision and violation == 0.0:
             return z, steps - 1
