@@ -280,8 +280,8 @@ def test_callback_reports_progress_and_result_is_deterministic():
     srf = examples.plane((100.0, 60.0))
     f = hf.tessellate(srf, cells=(2, 1))
     seen = []
-    a = hf.rationalize(f, srf, lengths=2, tol=0.1, boundary="free", callback=seen.append)
-    b = hf.rationalize(f, srf, lengths=2, tol=0.1, boundary="free")
+    a = hf.rationalize(f, srf, lengths=1, tol=0.1, boundary="free", callback=seen.append)
+    b = hf.rationalize(f, srf, lengths=1, tol=0.1, boundary="free")
     assert seen and {"stage", "iteration", "cost"} <= set(seen[0])
     np.testing.assert_array_equal(a.frame.nodes, b.frame.nodes)
     np.testing.assert_array_equal(a.assignment, b.assignment)

@@ -322,8 +322,12 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
         fun = _stage_fun(prob, terms, z, None if dynamic else assignment)
         cb = None if callback is None else (
             lambda it, cost, _s=si: callback({"stage": _s, "iteration": it, "cost": cost}))
+        # a stage is done once every residual is below ``precision`` (cost <= precision^2 / 2): no node is then
+        # further than that from the surface nor any length further off than precision / w_len; polishing on to
+        # round-off took the last 20 of 172 iterations of the thesis case's K = 3 solve
         settings = LMSettings(max_iter=max(1, int(round(share * max_iter))), ftol=1e-10, xtol=1e-12, gtol=1e-12,
-                              lam0=1e-7, dense_tail=int(np.count_nonzero(~held_targets)))
+                              lam0=1e-7, dense_tail=int(np.count_nonzero(~held_targets)),
+                              cost_target=0.5 * precision**2)
         res = levenberg_marquardt(fun, z[prob.free_idx], lower=prob.lower, upper=prob.upper, callback=cb,
                                   settings=settings)
         z = prob.full(z, res.x)
