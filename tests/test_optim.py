@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from hexframe.optim import LDL, LMSettings, check_jacobian, levenberg_marquardt
+from hexframe.optim import LDL, Cholesky, LMSettings, check_jacobian, factorize, levenberg_marquardt
 
 
 def _chain(n: int = 40, seed: int = 0):
@@ -36,7 +36,7 @@ def test_jacobian_of_the_test_problem():
 def test_linear_solvers_agree(tail):
     fun, z0 = _chain()
     out = {}
-    for solver in ("ldl", "lu", "cg"):
+    for solver in ("ldl", "cholmod", "auto", "lu", "cg"):
         cfg = LMSettings(max_iter=50, solver=solver, dense_tail=tail, cg_rtol=1e-12, cg_maxiter=2000)
         out[solver] = levenberg_marquardt(fun, z0, settings=cfg)
     # the problem is linear least squares: the exact normal-equation solution is the minimiser
@@ -45,6 +45,7 @@ def test_linear_solvers_agree(tail):
     for solver, res in out.items():
         np.testing.assert_allclose(res.x, exact, atol=1e-6, err_msg=solver)
     np.testing.assert_allclose(out["ldl"].x, out["lu"].x, atol=1e-10)
+    np.testing.assert_allclose(out["cholmod"].x, out["lu"].x, atol=1e-10)
 
 
 def test_bounds_hold():
@@ -57,7 +58,8 @@ def test_bounds_hold():
 
 
 
-def test_ldl_refactor_reuses_the_analysis_for_the_same_pattern():
+@pytest.mark.parametrize("kind", [LDL, Cholesky])
+def test_refactor_reuses_the_analysis_for_the_same_pattern(kind):
     rng = np.random.default_rng(0)
 
     def spd(seed):
@@ -66,13 +68,28 @@ def test_ldl_refactor_reuses_the_analysis_for_the_same_pattern():
 
     a, b = spd(1), spd(2)
     rhs = rng.normal(size=120)
-    first = LDL(a)
+    first = kind(a)
     assert first.refactor(2.0 * a) is first  # same pattern: updated in place
     other = first.refactor(b)  # another pattern: a new analysis
     assert other is not first
     np.testing.assert_allclose(2.0 * a @ first.solve(rhs), rhs, atol=1e-12)
     np.testing.assert_allclose(b @ other.solve(np.column_stack([rhs, 2 * rhs])), np.column_stack([rhs, 2 * rhs]),
                                atol=1e-12)
+
+
+def test_factorize_picks_cholmod_for_large_systems_and_rejects_unknown_solvers(monkeypatch):
+    import hexframe.optim as optim
+
+    a = (sp.random(60, 60, 0.05, random_state=3) @ sp.random(60, 60, 0.05, random_state=3).T
+         + sp.identity(60)).tocsc()
+    rhs = np.arange(60.0)
+    assert isinstance(factorize(a), LDL)
+    monkeypatch.setattr(optim, "CHOLMOD_FROM", 50)
+    big = factorize(a)
+    assert isinstance(big, Cholesky)
+    np.testing.assert_allclose(a @ big.solve(rhs), rhs, atol=1e-10)
+    with pytest.raises(ValueError, match="solver"):
+        factorize(a, "magic")
 
 
 @pytest.mark.parametrize("upper", [True, False])

@@ -14,12 +14,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import cvxopt
 import numpy as np
 import qdldl
 import scipy.sparse as sp
+from cvxopt import cholmod
 from scipy.sparse.linalg import cg, splu
 
-__all__ = ["LMSettings", "LMResult", "LDL", "levenberg_marquardt", "check_jacobian", "stack_blocks"]
+__all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_marquardt", "check_jacobian",
+           "stack_blocks", "DIRECT_SOLVERS"]
+
+DIRECT_SOLVERS = ("auto", "ldl", "cholmod", "lu")
+CHOLMOD_FROM = 10_000  # unknowns: "auto" uses CHOLMOD from here on, qdldl's LDL^T below (see factorize)
 
 log = logging.getLogger("hexframe")
 
@@ -40,8 +46,9 @@ class LMSettings:
         are eliminated by a Schur complement so that the sparse factorisation sees only the sparse block
     solver : "ldl" (sparse LDL^T of the symmetric positive definite damped normal matrix, qdldl with AMD
         ordering: exact, and 4.8x faster than "lu" on the thesis relaxation, 3.4 ms vs 16 ms per factorisation),
-        "lu" (scipy's SuperLU, exact) or "cg" (Jacobi-preconditioned conjugate gradients, inexact: for very large
-        problems, where the direct factorisation's fill grows too fast; ignores ``dense_tail``)
+        "cholmod" (supernodal sparse Cholesky, exact: the fastest from ~1e4 unknowns on), "auto" (the default:
+        "cholmod" from ``CHOLMOD_FROM`` free unknowns on, "ldl" below), "lu" (scipy's SuperLU, exact) or "cg"
+        (Jacobi-preconditioned conjugate gradients, inexact; ignores ``dense_tail``)
     permc_spec : column ordering of the "lu" solver (scipy.sparse.linalg.splu); COLAMD was measured 45x faster
         than MMD_AT_PLUS_A on the thesis case's normal matrix (0.031 s vs 1.41 s per factorisation)
     cg_rtol, cg_maxiter : relative residual and iteration cap of the "cg" solver
@@ -54,7 +61,7 @@ class LMSettings:
     cost_target: float = 0.0
     lam0: float = 1e-4
     dense_tail: int = 0
-    solver: str = "ldl"
+    solver: str = "auto"
     permc_spec: str = "COLAMD"
     cg_rtol: float = 1e-3
     cg_maxiter: int = 500
@@ -133,6 +140,64 @@ class LDL:
         return np.column_stack([self._solver.solve(np.ascontiguousarray(b[:, j])) for j in range(b.shape[1])])
 
 
+class Cholesky:
+    """Sparse Cholesky factorisation of a symmetric positive definite (n, n) matrix: CHOLMOD (supernodal, its own
+    fill-reducing ordering) through cvxopt; the same interface as :class:`LDL`. Measured on the
+    rationalisation's normal matrix: on par with :class:`LDL` at 3e3 unknowns, 2.4x faster at 3e4 and 4.5x at
+    3e5 (1.7 s against 7.8 s per factorisation), where the supernodes pay off."""
+
+    def __init__(self, a: sp.spmatrix, upper: bool = False):
+        u = a if upper else _upper(a)
+        self._pattern = (u.indptr.copy(), u.indices.copy())
+        a = self._matrix(u)
+        self._factor = cholmod.symbolic(a, uplo="L")
+        cholmod.numeric(a, self._factor)
+
+    @staticmethod
+    def _matrix(u: sp.csc_matrix):
+        """The lower triangle as a cvxopt matrix: cvxopt sorts each column's triplets in time quadratic in the
+        column's length, so a dense last column (a shared variable, such as the relaxation's common length)
+        took 0.33 s at 2e4 unknowns as the upper triangle, 1,000 times what it takes as the last row."""
+        low = u.T.tocsc()
+        col = np.repeat(np.arange(low.shape[1], dtype=np.int64), np.diff(low.indptr))
+        return cvxopt.spmatrix(cvxopt.matrix(np.ascontiguousarray(low.data, dtype=np.float64)),
+                               cvxopt.matrix(low.indices.astype(np.int64)), cvxopt.matrix(col), low.shape)
+
+    def refactor(self, a: sp.spmatrix, upper: bool = False) -> Cholesky:
+        """This factorisation updated to ``a`` if the pattern matches, else a new one."""
+        u = a if upper else _upper(a)
+        ptr, ind = self._pattern
+        if np.array_equal(u.indptr, ptr) and np.array_equal(u.indices, ind):
+            cholmod.numeric(self._matrix(u), self._factor)
+            return self
+        return Cholesky(u, upper=True)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x = cvxopt.matrix(np.array(b, dtype=np.float64, order="F", ndmin=2).reshape(b.shape[0], -1))
+        cholmod.solve(self._factor, x)
+        out = np.array(x)
+        return out.ravel() if b.ndim == 1 else out
+
+
+def _resolve(solver: str, n: int) -> str:
+    """The direct solver "auto" stands for at ``n`` unknowns (others stand for themselves)."""
+    if solver != "auto":
+        return solver
+    return "cholmod" if n >= CHOLMOD_FROM else "ldl"
+
+
+def factorize(a: sp.spmatrix, solver: str = "auto"):
+    """A direct factorisation of the symmetric positive definite ``a`` (full matrix) with ``solve(b)``:
+    ``"ldl"`` (:class:`LDL`), ``"cholmod"`` (:class:`Cholesky`), ``"lu"`` (SuperLU) or ``"auto"``: CHOLMOD from
+    ``CHOLMOD_FROM`` unknowns on, LDL^T below it (faster there: no supernodes to gain, less overhead)."""
+    if solver not in DIRECT_SOLVERS:
+        raise ValueError(f"solver: expected one of {DIRECT_SOLVERS}, got {solver!r}")
+    solver = _resolve(solver, a.shape[0])
+    if solver == "lu":
+        return splu(sp.csc_matrix(a), permc_spec="COLAMD")
+    return LDL(a) if solver == "ldl" else Cholesky(a)
+
+
 class _Shifted:
     """A symmetric sparse matrix A and A + diag(shift) for many shifts, without re-forming the sparse sum: the
     upper triangle (what LDL^T reads) or the full matrix (what SuperLU and CG read) with its diagonal entries
@@ -161,18 +226,28 @@ class _Shifted:
         return self.matrix
 
 
+def _upper_triangle_solver(cfg: LMSettings) -> bool:
+    """Whether ``cfg.solver`` reads only the upper triangle of the normal matrix (the Cholesky-type ones)."""
+    return cfg.solver in ("auto", "ldl", "cholmod")
+
+
 class _Factors:
-    """The sparse factorisations one LM run keeps between steps (so that LDL^T can re-use its analysis)."""
+    """The sparse factorisations one LM run keeps between steps (so that LDL^T and CHOLMOD can re-use their
+    analysis)."""
 
     def __init__(self, cfg: LMSettings):
         self.cfg = cfg
-        self.ldl: LDL | None = None
+        self.factor: LDL | Cholesky | None = None
 
     def __call__(self, a: sp.csc_matrix):
-        """Factorise ``a``: its upper triangle for "ldl", the full matrix for "lu"."""
-        if self.cfg.solver == "ldl":
-            self.ldl = LDL(a, upper=True) if self.ldl is None else self.ldl.refactor(a, upper=True)
-            return self.ldl
+        """Factorise ``a``: its upper triangle for "auto", "ldl" and "cholmod", the full matrix for "lu"."""
+        if _upper_triangle_solver(self.cfg):
+            if self.factor is None:
+                kind = Cholesky if _resolve(self.cfg.solver, a.shape[0]) == "cholmod" else LDL
+                self.factor = kind(a, upper=True)
+            else:
+                self.factor = self.factor.refactor(a, upper=True)
+            return self.factor
         options = {"SymmetricMode": True} if self.cfg.permc_spec == "MMD_AT_PLUS_A" else {}
         return splu(a, permc_spec=self.cfg.permc_spec, options=options)
 
@@ -201,7 +276,7 @@ class _NormalEquations:
             self.a12 = a[:self.ns, self.ns:].toarray()
             self.a22 = a[self.ns:, self.ns:].toarray()
             normal = a[:self.ns, :self.ns].tocsc()
-        self.sparse = _Shifted(normal, upper=cfg.solver == "ldl")
+        self.sparse = _Shifted(normal, upper=_upper_triangle_solver(cfg))
 
     def solve(self, lam: float) -> np.ndarray:
         """The step for damping ``lam``: (n,), zero for the held variables."""

@@ -31,7 +31,7 @@ from .checks import angle_range, positive_int, positive_number
 from .cluster import CLUSTER_METHODS, Clustering, cluster, cover_count
 from .errors import SettingsError
 from .frame import Frame
-from .optim import LDL, LMSettings, levenberg_marquardt
+from .optim import LMSettings, factorize, levenberg_marquardt
 from .relax import held_parameters
 from .solve_terms import Terms, angle, angle_triples, assemble, closeness, length, positions
 
@@ -284,7 +284,7 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
         dinv = np.where(colsq > 0, 1.0 / np.maximum(colsq, 1e-300), 0.0)
         a = (jac @ sp.diags(dinv) @ jac.T).tocsc()
         a = a + sp.identity(a.shape[0], format="csc") * (1e-12 * max(a.diagonal().max(initial=0.0), 1e-300))
-        y = LDL(a).solve(-r)
+        y = factorize(a).solve(-r)
         dz = dinv * (jac.T @ y)
         step = 1.0
         for _ in range(12):  # backtrack: accept the first step that lowers the worst error
