@@ -92,13 +92,14 @@ def strut_terms(x: np.ndarray, struts: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return length, np.stack([-e, e], axis=1)
 
 
-def angle_terms(x: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Angles at ``triplets[:, 0]`` between the struts to ``triplets[:, 1]`` and ``triplets[:, 2]``.
 
     Parameters
     ----------
     x : (n, 3) float, node positions
     triplets : (k, 3) int, (centre, j, k)
+    gradients : bool, False for the angles alone (the same values; grad is None)
 
     Returns
     -------
@@ -114,13 +115,15 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.nda
     c = np.einsum("ij,ij->i", ea, eb)
     s = np.linalg.norm(np.cross(ea, eb), axis=1)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
     theta = np.arctan2(s, c)
+    if not gradients:
+        return theta, None
     s = np.maximum(s, 1e-12)
     ga = -(eb - c[:, None] * ea) / (la * s)[:, None]
     gb = -(ea - c[:, None] * eb) / (lb * s)[:, None]
     return theta, np.stack([-(ga + gb), ga, gb], axis=1)
 
 
-def turn_terms(uv: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def turn_terms(uv: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Sine of the turn at each cell corner in the parameter plane (positive: a left, convex turn).
 
     ``s = (e1 x e2) / (|e1| |e2|)`` with ``e1 = corner - previous`` and ``e2 = next - corner``; cells are listed
@@ -130,6 +133,7 @@ def turn_terms(uv: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.nda
     ----------
     uv : (n, 2) float
     triplets : (k, 3) int, (previous, corner, next)
+    gradients : bool, False for the sines alone (the same values; grad is None)
 
     Returns
     -------
@@ -142,6 +146,8 @@ def turn_terms(uv: np.ndarray, triplets: np.ndarray) -> tuple[np.ndarray, np.nda
     n2 = np.maximum(np.einsum("ij,ij->i", e2, e2), 1e-300)
     den = np.sqrt(n1) * np.sqrt(n2)
     s = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / den
+    if not gradients:
+        return s, None
     g1 = np.column_stack([e2[:, 1], -e2[:, 0]]) / den[:, None] - (s / n1)[:, None] * e1
     g2 = np.column_stack([-e1[:, 1], e1[:, 0]]) / den[:, None] - (s / n2)[:, None] * e2
     return s, np.stack([-g1, g1 - g2, g2], axis=1)

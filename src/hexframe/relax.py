@@ -327,8 +327,14 @@ class _Problem:
         }
 
     def strictly_inside(self, x: np.ndarray) -> bool:
-        d = self._measure(x)
-        return bool(np.all(d["theta"] > self.lo) and np.all(d["theta"] < self.hi) and np.all(d["turn"] > 0.0))
+        """Every node angle strictly inside (lo, hi) and every cell corner convex. Values only: the bisection of
+        :func:`_furthest_inside` calls this 30 times, and at 1e5 nodes a call took 0.27 s with the gradients,
+        0.15 s without (the same values, so the same results)."""
+        uv = self.uv(x)
+        s = self.surface.evaluate(uv[:, 0], uv[:, 1], clamp=True)
+        theta, _ = env.angle_terms(s, self.tri_angle, gradients=False)
+        turn, _ = env.turn_terms(uv, self.tri_turn, gradients=False)
+        return bool(np.all(theta > self.lo) and np.all(theta < self.hi) and np.all(turn > 0.0))
 
 
 def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | None, margin: float,
