@@ -268,3 +268,20 @@ def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
 @pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.28 mm (<= 3.0 asked); docs/relax.md")
 def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0
+
+
+def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
+    """Hex cells 30 x 15 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
+    the edge and its segment keeps ~1 % of the way (std 15.5 mm without the retry); the signed retry reaches one
+    length. Without the retry (threshold 0) the result must be the poor one, so the test sees the mechanism."""
+    srf, _ = thesis
+    frame = hf.tessellate(srf, cells=(30, 15))
+    res = hf.relax(frame, srf, "equalize", "free")
+    chosen = res.report["phases"][-1]
+    assert chosen == {"phase": "chosen warm start", "margin_deg": 8.0, "angles": "signed"}
+    assert res.report["envelope_ok"]
+    assert res.report["after"]["std"] < 0.1
+    monkeypatch.setattr(relax_mod, "_RETRY_BELOW", 0.0)
+    plain = hf.relax(frame, srf, "equalize", "free")
+    assert plain.report["phases"][-1]["angles"] == "fold"
+    assert plain.report["after"]["std"] > 10 * res.report["after"]["std"] + 1.0

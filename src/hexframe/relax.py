@@ -47,6 +47,9 @@ _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior 
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 _BARRIER_ITER = 60  # iterations at most per barrier weight: the first phase used to take the whole budget
 _BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the barrier phase starts
+# a warm start whose segment to the feasible point keeps less than this is retried with signed angles: the
+# failures measured kept 0.3 % and 1.3 % of the way (cells turned over at a free edge), the successes 24-100 %
+_RETRY_BELOW = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,6 +207,7 @@ class _Problem:
     struts: np.ndarray
     tri_angle: np.ndarray  # (k, 3) node angles (centre, j, k)
     orient: np.ndarray  # (k,) +-1, see envelope.sector_orientation
+    axis: np.ndarray  # (k, 3) the start's unit normal at each angle's centre times its orientation
     tri_turn: np.ndarray  # (6c, 3) cell corners (previous, corner, next)
     n_var: int
     target: float | None
@@ -219,22 +223,28 @@ class _Problem:
         uv[self.free] = x[: self.n_var - (1 if self.target is None else 0)]
         return uv
 
-    def _measure(self, x: np.ndarray, fold: bool = False) -> dict[str, Any]:
+    def _measure(self, x: np.ndarray, exterior: str | None = None) -> dict[str, Any]:
         """Lengths, node angles and corner turns at ``x`` with their gradients.
 
-        ``fold``: a sector found reflex (its struts turn the other way about the normal Su x Sv) measures
+        ``exterior``: how the exterior phases (feasibility, warm start), which may leave the envelope, measure
+        node angles. ``"fold"``: a sector found reflex (its struts turn the other way about the normal Su x Sv) measures
         2 pi - theta, so that hinges outside the envelope pull it back instead of pushing it further. Only the
         exterior phases (feasibility, warm start) fold: the test flips where a sector's projection passes 180
         degrees, and on a curved surface the 3D angle there is well below 180 (struts rising out of the tangent
         plane), so folding makes the angle jump (160 -> 200 degrees measured on the thesis surface) and a
         barrier phase stalls on it. Inside the envelope the corner-turn terms already keep cells convex, and
-        the raw 3D angle (what ``metrics.quality`` checks) is smooth.
+        the raw 3D angle (what ``metrics.quality`` checks) is smooth. ``"signed"``: the angle about the start's
+        normals, continuous through 180 degrees (:func:`envelope.signed_angle_terms`); the retry of a failed
+        warm start (see :func:`_relax_equalize`). ``None``: the 3D angle.
         """
         uv = self.uv(x)
         s, su, sv = self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)
         length, g_len = env.strut_terms(s, self.struts)
-        theta, g_ang = env.angle_terms(s, self.tri_angle)
-        if fold:
+        if exterior == "signed":
+            theta, g_ang = env.signed_angle_terms(s, self.tri_angle, self.axis)
+        else:
+            theta, g_ang = env.angle_terms(s, self.tri_angle)
+        if exterior == "fold":
             centre = self.tri_angle[:, 0]
             a = s[self.tri_angle[:, 1]] - s[centre]
             b = s[self.tri_angle[:, 2]] - s[centre]
@@ -256,7 +266,7 @@ class _Problem:
 
     def feasibility(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges pulling every angle into [lo + margin, hi - margin] and every corner turn above sin(margin)."""
-        return self._hinges(self._measure(x, fold=True), self.scale, self.margin)
+        return self._hinges(self._measure(x, "fold"), self.scale, self.margin)
 
     def _hinges(self, d: dict[str, Any], weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges ``weight (violation)`` pulling angles into [lo + margin, hi - margin] and corner turns above
@@ -291,9 +301,10 @@ class _Problem:
                                           shape=(m, self.n_var))
         return r_len, j_len
 
-    def penalty(self, x: np.ndarray, weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
+    def penalty(self, x: np.ndarray, weight: float, margin: float, exterior: str = "fold"
+                ) -> tuple[np.ndarray, sp.csr_matrix]:
         """Lengths plus an exterior hinge penalty on the envelope (the warm start: may end slightly outside)."""
-        d = self._measure(x, fold=True)
+        d = self._measure(x, exterior)
         r_len, j_len = self._lengths(x, d)
         r_env, j_env = self._hinges(d, weight * self.scale, margin)
         return np.concatenate([r_len, r_env]), sp.vstack([j_len, j_env], format="csr")
@@ -347,24 +358,28 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
     scale = float(lengths.mean()) if lengths.size else 1.0
     tri = env.angle_triplets(frame.n_nodes, frame.struts)
     su, sv = surface.first_derivatives(frame.uv[:, 0], frame.uv[:, 1], clamp=True)[1:]
-    orient = env.sector_orientation(np.asarray(frame.nodes), np.cross(su, sv), tri)
+    normal = np.cross(su, sv)
+    orient = env.sector_orientation(np.asarray(frame.nodes), normal, tri)
+    unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
     return _Problem(
         surface=surface, uv0=np.array(frame.uv, dtype=np.float64), free=free, column=column,
-        struts=np.asarray(frame.struts), tri_angle=tri, orient=orient, tri_turn=env.corner_triplets(frame.cells),
+        struts=np.asarray(frame.struts), tri_angle=tri, orient=orient, axis=orient[:, None] * unit[tri[:, 0]],
+        tri_turn=env.corner_triplets(frame.cells),
         n_var=n_var, target=target, scale=scale, lo=math.radians(angles[0]), hi=math.radians(angles[1]),
         margin=math.radians(margin), band=math.radians(band), turn_band=math.sin(math.radians(band)),
     )
 
 
-def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30) -> np.ndarray:
+def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30
+                     ) -> tuple[np.ndarray, float]:
     """The point ``inside + a (target - inside)``, ``a`` = 0.9 times the largest ``a`` in [0, 1] (bisection) that
-    is strictly inside the envelope (``target`` itself if it is inside); ``inside`` must be.
+    is strictly inside the envelope (``target`` itself, a = 1, if it is inside), and ``a``; ``inside`` must be.
 
     The 0.9 keeps the barrier phase off the envelope's edge: started on it (slack ~1e-9) every step was rejected
     on the fixed thesis case with a 6-degree warm start (std stuck at 10.4 mm; 3.69 mm with the back-off).
     """
     if prob.strictly_inside(target):
-        return target
+        return target, 1.0
     lo, hi = 0.0, 1.0
     for _ in range(steps):
         a = 0.5 * (lo + hi)
@@ -372,7 +387,7 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
             lo = a
         else:
             hi = a
-    return inside + _BACK_OFF * lo * (target - inside)
+    return inside + _BACK_OFF * lo * (target - inside), _BACK_OFF * lo
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
@@ -430,19 +445,24 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # may end slightly outside); then 0.9 of the way to the furthest point towards it on the segment from the
         # feasible point that is still strictly inside. The barriers alone stall near the feasible point (many
         # active bounds). Each margin in warm_starts is one attempt with its own iteration budget; the feasible
-        # result with the most equal lengths is kept.
+        # result with the most equal lengths is kept. An attempt whose segment keeps less than _RETRY_BELOW of
+        # the way (its warm start ended with cells turned over) is followed by one with signed angles.
         x_feasible = x.copy()
         best = None
-        for pen_margin in warm_starts:
+        attempts = [(m, "fold") for m in warm_starts]
+        for pen_margin, measure in attempts:  # the list grows by the retries
             limit = total + max_iter
             x = x_start.copy()
             aim = math.radians(pen_margin)
+            label = f"warm start {pen_margin:g} deg" + (", signed angles" if measure == "signed" else "")
             for weight in _PENALTY_WEIGHTS:
                 if total >= limit:
                     break
-                run(lambda z, w=weight, mg=aim: prob.penalty(z, w, mg), 0.0,
-                    f"warm start {pen_margin:g} deg", weight, _PENALTY_ITER)
-            x = _furthest_inside(prob, x_feasible, x)
+                run(lambda z, w=weight, mg=aim, ms=measure: prob.penalty(z, w, mg, ms), 0.0, label, weight,
+                    _PENALTY_ITER)
+            x, kept = _furthest_inside(prob, x_feasible, x)
+            if kept < _RETRY_BELOW and measure == "fold":
+                attempts.append((pen_margin, "signed"))
             # 3. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
             reason, converged = "iteration limit (spent before the barrier phase)", False
             for weight in _BARRIER_WEIGHTS:
@@ -453,9 +473,9 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             r_len, _ = prob._lengths(x, prob._measure(x))
             spread = float(r_len @ r_len)
             if best is None or spread < best[0]:
-                best = (spread, x.copy(), reason, converged, pen_margin)
-        _, x, reason, converged, chosen = best
-        phases.append({"phase": "chosen warm start", "margin_deg": chosen})
+                best = (spread, x.copy(), reason, converged, pen_margin, measure)
+        _, x, reason, converged, chosen, measure = best
+        phases.append({"phase": "chosen warm start", "margin_deg": chosen, "angles": measure})
     uv = prob.uv(x)
     return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": total,
             "converged": converged, "reason": reason, "phases": phases, "history": history,
@@ -520,7 +540,8 @@ def relax(
     warm_starts : sequence of float
         ``equalize``: the margins (degrees) of the warm starts, one attempt each (see docs/relax.md); the
         feasible result with the most equal lengths is kept. One start at 8 degrees by default; (6, 8, 10)
-        tries three, at three times the cost.
+        tries three, at three times the cost. A start that fails (its segment to the feasible point keeps
+        under 5 % of the way) is retried once with signed angles.
     linear_solver : {"ldl", "cholmod", "lu", "cg"}, optional
         ``equalize``: how each step's damped normal equations are solved: sparse LDL^T (exact), supernodal
         sparse Cholesky (CHOLMOD, exact), sparse LU (exact, slower) or Jacobi-preconditioned conjugate

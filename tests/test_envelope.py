@@ -1,0 +1,53 @@
+"""Envelope terms: the signed sector angle of the exterior phases against the 3D angle, and its gradients."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hexframe import envelope as env
+
+
+def _sector(theta: float, rise: float) -> np.ndarray:
+    """Centre at the origin, struts of lengths 1 and 2 at ``theta`` apart in the xy plane, both rising ``rise``
+    out of it (radians)."""
+    a = np.array([np.cos(rise), 0.0, np.sin(rise)])
+    b = 2.0 * np.array([np.cos(rise) * np.cos(theta), np.cos(rise) * np.sin(theta), np.sin(rise)])
+    return np.array([[0.0, 0.0, 0.0], a, b])
+
+
+def test_signed_angle_is_continuous_through_180_degrees_where_the_3d_angle_folds():
+    tri, axis = np.array([[0, 1, 2]]), np.array([[0.0, 0.0, 1.0]])
+    sweep = np.radians(np.linspace(150.0, 210.0, 121))
+    signed = np.array([env.signed_angle_terms(_sector(t, 0.2), tri, axis)[0][0] for t in sweep])
+    raw = np.array([env.angle_terms(_sector(t, 0.2), tri)[0][0] for t in sweep])
+    assert np.all(np.diff(signed) > 0)  # monotone through pi: no jump
+    assert raw.max() < np.pi and np.argmax(raw) == 60  # the 3D angle turns back at the projection's 180 degrees
+    np.testing.assert_allclose(signed[60], np.pi)
+
+
+def test_signed_angle_is_never_closer_to_90_degrees_than_the_3d_angle():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 3))
+    tri = np.arange(300).reshape(100, 3)
+    axis = rng.normal(size=(100, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    phi, _ = env.signed_angle_terms(x, tri, axis)
+    theta, _ = env.angle_terms(x, tri)
+    folded = np.where(phi > np.pi, 2.0 * np.pi - phi, phi)  # the same sector measured in [0, pi]
+    assert np.all(np.abs(folded - np.pi / 2) >= np.abs(theta - np.pi / 2) - 1e-12)
+
+
+def test_signed_angle_gradients_match_finite_differences():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(30, 3))
+    tri = np.arange(30).reshape(10, 3)
+    axis = rng.normal(size=(10, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    _, grad = env.signed_angle_terms(x, tri, axis)
+    h = 1e-6
+    for slot in range(3):
+        for d in range(3):
+            e = np.zeros_like(x)
+            e[tri[:, slot], d] = h
+            fd = (env.signed_angle_terms(x + e, tri, axis)[0] - env.signed_angle_terms(x - e, tri, axis)[0]) / (2 * h)
+            np.testing.assert_allclose(grad[:, slot, d], fd, atol=1e-6)
