@@ -52,8 +52,9 @@ def _scaling(srf) -> None:
         res = hf.relax(frame, srf, method="equalize", boundary="fixed", max_iter=iters)
         t = time.perf_counter() - t0
         rep = res.report
-        emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes, capped at {iters} iterations (converged: "
-             f"{rep['converged']}; envelope {rep['envelope_ok']}; std {rep['before']['std']:.3f} -> "
+        emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes, capped at {iters} iterations per attempt "
+             f"({rep['iterations']} in all; converged: {rep['converged']}; envelope {rep['envelope_ok']}; std "
+             f"{rep['before']['std']:.3f} -> "
              f"{rep['after']['std']:.3f} mm)", t, "s", "<= 60 s for a whole run", reference_note(),
              bool(rep["converged"]) and t <= 60.0)
         peak = peak_rss_mb()

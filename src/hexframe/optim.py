@@ -143,8 +143,9 @@ class LDL:
 class Cholesky:
     """Sparse Cholesky factorisation of a symmetric positive definite (n, n) matrix: CHOLMOD (supernodal, its own
     fill-reducing ordering) through cvxopt; the same interface as :class:`LDL`. Measured on the
-    rationalisation's normal matrix: on par with :class:`LDL` at 3e3 unknowns, 2.4x faster at 3e4 and 4.5x at
-    3e5 (1.7 s against 7.8 s per factorisation), where the supernodes pay off."""
+    rationalisation's normal matrix: on par with :class:`LDL` at 3e3 unknowns, 2.4x faster at 3e4 and 3.4-4.5x
+    at 3e5 (1.7 s against 7.8 s per factorisation in one run, 2.4 s against 8.3 s in ``make bench``), where the
+    supernodes pay off."""
 
     def __init__(self, a: sp.spmatrix, upper: bool = False):
         u = a if upper else _upper(a)
@@ -157,7 +158,8 @@ class Cholesky:
     def _matrix(u: sp.csc_matrix):
         """The lower triangle as a cvxopt matrix: cvxopt sorts each column's triplets in time quadratic in the
         column's length, so a dense last column (a shared variable, such as the relaxation's common length)
-        took 0.33 s at 2e4 unknowns as the upper triangle, 1,000 times what it takes as the last row."""
+        took 0.33 s per conversion at 2e4 unknowns as the upper triangle, 0.01 s as the lower one (a dense last
+        row)."""
         low = u.T.tocsc()
         col = np.repeat(np.arange(low.shape[1], dtype=np.int64), np.diff(low.indptr))
         return cvxopt.spmatrix(cvxopt.matrix(np.ascontiguousarray(low.data, dtype=np.float64)),
