@@ -344,3 +344,15 @@ def test_polish_restores_angles_outside_the_envelope_and_keeps_the_lengths():
     np.testing.assert_allclose(hf.metrics.lengths(x, f.struts), lens, atol=1e-5)
     ang = hf.metrics.node_angles(x, f.struts)
     assert np.nanmin(ang) >= 60.0 and np.nanmax(ang) <= 165.0
+
+
+def test_schedule_stage_ftol_is_honoured():
+    """A stage's optional fifth entry is its ftol: a loose one stops the stage early, on that rule."""
+    srf = hf.load_surface("dome")
+    f = hf.tessellate(srf, cells=(4, 4))  # one length with a fixed boundary: the stage's cost stays large
+    loose = hf.rationalize(f, srf, lengths=1, tol=0.1, boundary="fixed", restarts=0,
+                           schedule=[(1.0, 50.0, False, 1.0, 0.5)]).report["stages"][0]
+    tight = hf.rationalize(f, srf, lengths=1, tol=0.1, boundary="fixed", restarts=0,
+                           schedule=[(1.0, 50.0, False, 1.0)]).report["stages"][0]
+    assert loose["reason"] == "relative decrease below ftol"
+    assert loose["iterations"] < tight["iterations"]

@@ -156,10 +156,14 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.where(left, i - 1, i).astype(np.int64)
 
 
+_STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
-    # (length weight, angle weight, on surface, share of max_iter)
+    # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
     (0.01, 50.0, True, 0.2),
-    (1.0, 50.0, True, 0.2),
+    # the on-surface fit at full length weight crawls in plateaus (dynamic assignment) once it has done its job;
+    # stopping it at a relative decrease of 0.1 %: thesis K = 3 slide 154 -> 124 iterations, K = 2 slide 7 -> 3
+    # passes (deviation max 1.5 -> 0.96 mm), K = 1 free from the raw grid deviation max 7.6 -> 3.8 mm
+    (1.0, 50.0, True, 0.2, 1e-3),
     (1.0, 50.0, False, 0.2),
     (10.0, 50.0, False, 0.2),
     (10.0, 500.0, False, 0.2),
@@ -312,7 +316,8 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
     lo, hi = np.radians(angles[0] + margin), np.radians(angles[1] - margin)
     triples = angle_triples(n, frame.struts)
     iters, stages = 0, []
-    for si, (w_len, w_ang, on_surface, share) in enumerate(schedule):
+    for si, (w_len, w_ang, on_surface, share, *rest) in enumerate(schedule):
+        ftol = float(rest[0]) if rest else _STAGE_FTOL
         prob = _Problem(frame, surface, k, boundary, held_targets, bool(on_surface))
         terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi))
         if reassign and w_len > 1.0:  # stiff stages: freeze the assignment (nearest target now) to stay smooth
@@ -325,7 +330,7 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
         # a stage is done once every residual is below ``precision`` (cost <= precision^2 / 2): no node is then
         # further than that from the surface nor any length further off than precision / w_len; polishing on to
         # round-off took the last 20 of 172 iterations of the thesis case's K = 3 solve
-        settings = LMSettings(max_iter=max(1, int(round(share * max_iter))), ftol=1e-10, xtol=1e-12, gtol=1e-12,
+        settings = LMSettings(max_iter=max(1, int(round(share * max_iter))), ftol=ftol, xtol=1e-12, gtol=1e-12,
                               lam0=1e-7, dense_tail=int(np.count_nonzero(~held_targets)),
                               cost_target=0.5 * precision**2)
         res = levenberg_marquardt(fun, z[prob.free_idx], lower=prob.lower, upper=prob.upper, callback=cb,
@@ -444,8 +449,10 @@ def rationalize(
         ``solve``: in the soft stages (length weight <= 1) every strut takes its nearest target at every
         evaluation; each stiffer stage starts from the nearest targets and holds them (otherwise the initial
         clustering's assignment is kept throughout).
-    schedule : sequence of (length weight, angle weight, on_surface, share of max_iter), optional
-        ``solve``: the continuation stages (default ``DEFAULT_SCHEDULE``); closeness has weight 1.
+    schedule : sequence of (length weight, angle weight, on_surface, share of max_iter[, ftol]), optional
+        ``solve``: the continuation stages (default ``DEFAULT_SCHEDULE``); closeness has weight 1. The optional
+        fifth entry is the stage's ftol: it stops when an iteration lowers its cost by less than this fraction
+        (default 1e-10); every stage also stops once its cost is at most ``precision**2 / 2``.
     restarts : int
         ``solve``: when a pass misses the tolerance or the envelope — or meets them with a worst deviation
         above ``precision`` that still falls by more than 5% from feasible pass to feasible pass — run the
