@@ -25,12 +25,16 @@ def test_signed_angle_is_continuous_through_180_degrees_where_the_3d_angle_folds
     np.testing.assert_allclose(signed[60], np.pi)
 
 
+def _random_sectors(k: int, seed: int):
+    """``k`` sectors of random points (x (3k, 3), triplets (k, 3)) and random unit axes (k, 3)."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(3 * k, 3))
+    axis = rng.normal(size=(k, 3))
+    return x, np.arange(3 * k).reshape(k, 3), axis / np.linalg.norm(axis, axis=1, keepdims=True)
+
+
 def test_signed_angle_is_never_closer_to_90_degrees_than_the_3d_angle():
-    rng = np.random.default_rng(0)
-    x = rng.normal(size=(300, 3))
-    tri = np.arange(300).reshape(100, 3)
-    axis = rng.normal(size=(100, 3))
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    x, tri, axis = _random_sectors(100, 0)
     phi, _ = env.signed_angle_terms(x, tri, axis)
     theta, _ = env.angle_terms(x, tri)
     folded = np.where(phi > np.pi, 2.0 * np.pi - phi, phi)  # the same sector measured in [0, pi]
@@ -38,11 +42,7 @@ def test_signed_angle_is_never_closer_to_90_degrees_than_the_3d_angle():
 
 
 def test_signed_angle_gradients_match_finite_differences():
-    rng = np.random.default_rng(1)
-    x = rng.normal(size=(30, 3))
-    tri = np.arange(30).reshape(10, 3)
-    axis = rng.normal(size=(10, 3))
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    x, tri, axis = _random_sectors(10, 1)
     _, grad = env.signed_angle_terms(x, tri, axis)
     h = 1e-6
     for slot in range(3):
