@@ -1,8 +1,8 @@
 """Rationalisation: the seed's case end to end, and iterations / time / memory for 1e3, 1e4, 1e5-node frames.
 
-1e4 nodes runs with a capped iteration budget and reports whether it converged. At 1e5 nodes the benchmark times
-the two kernels of one LM iteration (residuals + Jacobian, one sparse LDL^T factorisation of the damped normal
-equations, as the solver does it) and projects a whole solve from them (docs/rationalize.md).
+1e4 and 1e5 nodes run with capped iteration budgets (40 and 10) and report whether they converged. At 1e5 nodes
+the benchmark also times the two kernels of one LM iteration (residuals + Jacobian, one factorisation of the
+damped normal equations, as the solver does it) and projects a whole solve from them (docs/rationalize.md).
 """
 
 from __future__ import annotations
@@ -28,8 +28,10 @@ def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None
     ref = (f"{rep['iterations']} LM iterations + {rep['polish_steps']} polish, converged={rep['converged']}, "
            f"max|L-t| {rep['max_length_error']:.2g}, deviation max {rep['deviation_max']:.3g}")
     emit("rationalize", f"{label}: {frame.n_nodes:,} nodes, K=3 free, max_iter={max_iter}", t, "s",
-         "" if budget_s is None else f"<= {budget_s:g} s", ref, None if budget_s is None else t <= budget_s)
-    emit("rationalize", f"{label}: iterations per second", rep["iterations"] / t, "it/s", "", "", None)
+         "" if budget_s is None else f"<= {budget_s:g} s", reference_note(ref),
+         None if budget_s is None else t <= budget_s)
+    emit("rationalize", f"{label}: LM iterations per second of the whole run (polish included)",
+         rep["iterations"] / t, "it/s", "", "", None)
 
 
 def _kernels(srf, frame) -> None:
@@ -95,7 +97,9 @@ def main() -> None:
         f = hf.tessellate(srf, cells=(nu, nv))
         _case(srf, f, it, f"hex {nu}x{nv}", None)
     if not quick():
-        _kernels(srf, hf.tessellate(srf, cells=(158, 316)))
+        big = hf.tessellate(srf, cells=(158, 316))
+        _case(srf, big, 10, "hex 158x316 (a real run, capped)", None)
+        _kernels(srf, big)
     peak = peak_rss_mb()
     emit("rationalize", "peak memory (whole run)", peak, "MB", "<= 4096 MB", "", peak <= 4096)
 
