@@ -113,6 +113,11 @@ def _upper(a: sp.spmatrix) -> sp.csc_matrix:
     return sp.csc_matrix((a.data[keep], a.indices[keep], ptr), shape=a.shape)
 
 
+def _same_pattern(u: sp.csc_matrix, pattern: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether the CSC matrix ``u`` has the stored (indptr, indices) pattern (a factorisation can be updated)."""
+    return np.array_equal(u.indptr, pattern[0]) and np.array_equal(u.indices, pattern[1])
+
+
 class LDL:
     """Sparse LDL^T factorisation of a symmetric positive definite (n, n) matrix (qdldl, AMD ordering);
     ``solve(b)`` takes b (n,) or (n, k). ``refactor(a)`` re-uses the ordering and symbolic analysis when ``a``
@@ -128,8 +133,7 @@ class LDL:
     def refactor(self, a: sp.spmatrix, upper: bool = False) -> LDL:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
-        ptr, ind = self._pattern
-        if np.array_equal(u.indptr, ptr) and np.array_equal(u.indices, ind):
+        if _same_pattern(u, self._pattern):
             self._solver.update(u, upper=True)
             return self
         return LDL(u, upper=True)
@@ -168,8 +172,7 @@ class Cholesky:
     def refactor(self, a: sp.spmatrix, upper: bool = False) -> Cholesky:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
-        ptr, ind = self._pattern
-        if np.array_equal(u.indptr, ptr) and np.array_equal(u.indices, ind):
+        if _same_pattern(u, self._pattern):
             cholmod.numeric(self._matrix(u), self._factor)
             return self
         return Cholesky(u, upper=True)

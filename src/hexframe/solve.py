@@ -134,17 +134,16 @@ def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targe
 def _initial_clustering(lengths0, lengths, tol, cluster_method, targets, pins=None, stuck=None) -> Clustering:
     """The starting targets (ascending) and assignment: clustered (the ``pins``, and the lengths of the struts
     that are not ``stuck`` clustered into the remaining targets), or the given ``targets``."""
-    if targets is None and pins is not None and pins.size:
-        rest = cluster(lengths0[~stuck], int(lengths) - pins.size, cluster_method, tol)
-        tg = np.sort(np.concatenate([pins, rest.targets]))
-        assign = np.argmin(np.abs(lengths0[:, None] - tg[None, :]), axis=1).astype(np.int64)
-        return Clustering(tg, assign, np.append(tg, tg[-1]), f"{rest.method} + pinned")
-    if targets is None:
+    pinned = pins is not None and pins.size > 0
+    if targets is None and not pinned:
         return cluster(lengths0, None if cluster_method == "cover" else int(lengths), cluster_method, tol)
-    tg = np.sort(np.asarray(targets, dtype=np.float64).ravel())
-    assign = np.argmin(np.abs(lengths0[:, None] - tg[None, :]), axis=1).astype(np.int64)
-    edges = np.append(tg, tg[-1])
-    return Clustering(tg, assign, edges, "given")
+    if targets is None:
+        rest = cluster(lengths0[~stuck], int(lengths) - pins.size, cluster_method, tol)
+        tg, method = np.sort(np.concatenate([pins, rest.targets])), f"{rest.method} + pinned"
+    else:
+        tg, method = np.sort(np.asarray(targets, dtype=np.float64).ravel()), "given"
+    assign = np.argmin(np.abs(lengths0[:, None] - tg[None, :]), axis=1).astype(np.int64)  # ties: first target
+    return Clustering(tg, assign, np.append(tg, tg[-1]), method)
 
 
 def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
