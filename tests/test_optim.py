@@ -94,13 +94,13 @@ def test_factorize_picks_cholmod_for_large_systems_and_rejects_unknown_solvers(m
 
 @pytest.mark.parametrize("upper", [True, False])
 def test_shifted_matrix_adds_the_diagonal_even_where_none_is_stored(upper):
-    from hexframe.optim import _Shifted
+    from hexframe.optim import ShiftedMatrix
 
     a = sp.random(30, 30, 0.1, random_state=3)
     a = (a @ a.T).tocsc()
     a = sp.csc_matrix(a.toarray() * (np.arange(30) % 4 != 0)[:, None] * (np.arange(30) % 4 != 0)[None, :])
     assert np.count_nonzero(a.diagonal()) < 30  # every fourth row and column empty: no diagonal entry there
-    shifted = _Shifted(a, upper)
+    shifted = ShiftedMatrix(a, upper)
     for shift in (np.linspace(1.0, 2.0, 30), np.full(30, 1e-3)):
         want = a.toarray() + np.diag(shift)
         got = shifted.with_shift(shift).toarray()

@@ -174,17 +174,22 @@ def test_analytic_derivatives_match_finite_differences():
     srf = examples.cylinder(radius=1000.0, sweep_deg=90.0, length=1500.0)
     frame = hf.tessellate(srf, cells=(4, 5))
     held = relax_mod.held_parameters(frame, srf, "slide")
-    prob = relax_mod._problem(frame, srf, held, (60.0, 165.0), None, 0.5, 70.0)  # wide bands: barriers active
+    prob = relax_mod._problem(frame, srf, held, (60.0, 165.0), None, 0.5)
     x = np.append(frame.uv[prob.free], prob.scale * 1.1)
     rng = np.random.default_rng(1)
     x[:-1] += rng.normal(0.0, 2e-3, x.size - 1)
     assert prob.strictly_inside(x)
-    r, _ = prob.objective(x, 1.0)
-    assert np.count_nonzero(r[frame.n_struts:]) > 0  # some barriers are active, so they are checked too
-    scale = np.abs(prob.objective(x, 1.0)[1]).max()
-    assert check_jacobian(lambda z: prob.objective(z, 1.0), x, h=1e-7) < 1e-5 * scale
+    # the interior point's residuals and constraints (lengths with the common length; angles and corner turns)
+    r, jac, c, a = prob.constrained(x)
+    assert check_jacobian(lambda z: prob.constrained(z)[:2], x, h=1e-7) < 1e-5 * np.abs(jac).max()
+    assert check_jacobian(lambda z: prob.constrained(z)[2:], x, h=1e-7) < 1e-5 * np.abs(a).max()
+    lo, hi = prob.constraint_bounds()
+    assert c.shape == lo.shape == hi.shape and np.all((c > lo) & (c < hi))
+    # with a target length, the same lengths without the common length's column
+    fixed = relax_mod._problem(frame, srf, held, (60.0, 165.0), 300.0, 0.5)
+    assert check_jacobian(lambda z: fixed.constrained(z)[:2], x[:-1], h=1e-7) < 1e-5 * np.abs(jac).max()
     # hinges of the feasibility phase, with an envelope narrow enough that they are active
-    tight = relax_mod._problem(frame, srf, held, (115.0, 125.0), None, 0.5, 2.0)
+    tight = relax_mod._problem(frame, srf, held, (115.0, 125.0), None, 0.5)
     rf, jf = tight.feasibility(x)
     assert np.count_nonzero(rf) > 0
     assert check_jacobian(tight.feasibility, x, h=1e-8) < 1e-4 * np.abs(jf).max()
@@ -252,30 +257,33 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("slide", 1.0, 80), ("free", 0.1, 15)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     """Issue 3's bar for slide (std <= 1 mm, <= 80 variations) and, with a free boundary, close to one length
-    (measured 0.522 mm / 49 and 0.003 mm / 1; docs/relax.md). The free bound leaves room for round-off: the LM
-    path is sensitive to it, and a different LDL^T ordering gave 0.038 mm / 7 on the same case."""
+    (measured 0.399 mm / 36 and 1.9e-8 mm / 1; docs/relax.md). The free bound leaves room for round-off: the
+    path is sensitive to it (the barrier phases before the interior point gave 0.003 mm / 1, and a different
+    LDL^T ordering there 0.038 mm / 7)."""
     after = thesis_results[boundary].report["after"]
     assert after["std"] <= std_bar and after["variations"] <= var_bar
 
 
 def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
-    """Fixed boundary: 3.28 mm / 153 variations measured (docs/relax.md); the variations bar (<= 200) is met.
+    """Fixed boundary: 3.237 mm / 154 variations measured (docs/relax.md); the variations bar (<= 200) is met.
     Other margins, schedules and a different LDL^T ordering gave up to 3.73 mm, hence the 3.8 mm bound."""
     after = thesis_results["fixed"].report["after"]
     assert after["std"] <= 3.8 and after["variations"] <= 200
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.28 mm (<= 3.0 asked); docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.237 mm (<= 3.0 asked); docs/relax.md")
 def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0
 
 
 def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
-    """Hex cells 30 x 15 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
-    the edge and its segment keeps ~1 % of the way (std 15.5 mm without the retry); the signed retry reaches one
-    length. Without the retry (threshold 0) the result must be the poor one, so the test sees the mechanism."""
+    """Hex cells 15 x 30 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
+    the edge and its segment keeps little of the way; without the retry the interior point ends at std 1.48 mm
+    (95 variations), with the signed retry at one length (3e-9 mm). Without the retry (threshold 0) the result
+    must be the poor one, so the test sees the mechanism. (30 x 15, the earlier case here, now reaches one length
+    either way: the interior point recovers from its failed warm start.)"""
     srf, _ = thesis
-    frame = hf.tessellate(srf, cells=(30, 15))
+    frame = hf.tessellate(srf, cells=(15, 30))
     res = hf.relax(frame, srf, "equalize", "free")
     chosen = res.report["phases"][-1]
     assert chosen == {"phase": "chosen warm start", "margin_deg": 8.0, "angles": "signed"}
@@ -284,4 +292,4 @@ def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
     monkeypatch.setattr(relax_mod, "_RETRY_BELOW", 0.0)
     plain = hf.relax(frame, srf, "equalize", "free")
     assert plain.report["phases"][-1]["angles"] == "fold"
-    assert plain.report["after"]["std"] > 10 * res.report["after"]["std"] + 1.0
+    assert plain.report["after"]["std"] > 10 * res.report["after"]["std"] + 0.5

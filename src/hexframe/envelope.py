@@ -23,6 +23,7 @@ __all__ = [
     "turn_terms",
     "chain_to_uv",
     "assemble",
+    "JacobianPattern",
 ]
 
 
@@ -211,3 +212,34 @@ def assemble(rows: np.ndarray, nodes: np.ndarray, grad_uv: np.ndarray, column: n
     r = np.broadcast_to(rows[:, None, None], col.shape)
     keep = col >= 0
     return sp.csr_matrix((grad_uv[keep], (r[keep], col[keep])), shape=(n_rows, n_cols))
+
+
+class JacobianPattern:
+    """A Jacobian whose sparsity never changes, analysed once: one row per gradient row of ``nodes`` (k, t),
+    columns from ``column`` (n, 2) (held parameters, -1, left out) and, optionally, one entry per row in column
+    ``extra_col`` (a variable every row depends on). Calling it with the gradients gives the CSR matrix with no
+    COO round trip (3 assemblies took 5 ms of a relaxation iteration's 8 at 1e3 nodes that way)."""
+
+    def __init__(self, nodes: np.ndarray, column: np.ndarray, n_cols: int, extra_col: int | None = None):
+        k = nodes.shape[0]
+        col = column[nodes].ravel()  # (k t 2,)
+        row = np.repeat(np.arange(k), col.size // max(k, 1))
+        pos = np.flatnonzero(col >= 0)
+        row, col = row[pos], col[pos]
+        if extra_col is not None:
+            pos = np.concatenate([pos, 2 * nodes.size + np.arange(k)])
+            row = np.concatenate([row, np.arange(k)])
+            col = np.concatenate([col, np.full(k, extra_col)])
+        order = np.lexsort((col, row))
+        row, col = row[order], col[order]
+        if np.any((np.diff(row) == 0) & (np.diff(col) == 0)):
+            raise ValueError("JacobianPattern: a row has two entries in one column")
+        self._take = pos[order]
+        self._indices = col.astype(np.int32)
+        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(row, minlength=k))]).astype(np.int32)
+        self.shape = (k, n_cols)
+
+    def __call__(self, grad_uv: np.ndarray, extra: np.ndarray | None = None) -> sp.csr_matrix:
+        """The Jacobian from ``grad_uv`` (k, t, 2) (and ``extra`` (k,), the ``extra_col`` entries)."""
+        data = grad_uv.ravel() if extra is None else np.concatenate([grad_uv.ravel(), extra])
+        return sp.csr_matrix((data[self._take], self._indices.copy(), self._indptr.copy()), shape=self.shape)

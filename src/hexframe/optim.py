@@ -22,7 +22,7 @@ from cvxopt import cholmod
 from scipy.sparse.linalg import cg, splu
 
 __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_marquardt", "check_jacobian",
-           "stack_blocks", "DIRECT_SOLVERS"]
+           "stack_blocks", "DIRECT_SOLVERS", "ReusedFactorization", "ShiftedMatrix"]
 
 DIRECT_SOLVERS = ("auto", "ldl", "cholmod", "lu")
 CHOLMOD_FROM = 10_000  # unknowns: "auto" uses CHOLMOD from here on, qdldl's LDL^T below (see factorize)
@@ -203,7 +203,7 @@ def factorize(a: sp.spmatrix, solver: str = "auto"):
     return LDL(a) if solver == "ldl" else Cholesky(a)
 
 
-class _Shifted:
+class ShiftedMatrix:
     """A symmetric sparse matrix A and A + diag(shift) for many shifts, without re-forming the sparse sum: the
     upper triangle (what LDL^T reads) or the full matrix (what SuperLU and CG read) with its diagonal entries
     located once."""
@@ -225,36 +225,37 @@ class _Shifted:
             on_diag = np.flatnonzero(m.indices == col)
         self.matrix, self._diag_pos, self._diag = m, on_diag, m.data[on_diag].copy()
 
+    def diagonal(self) -> np.ndarray:
+        """The diagonal of A (n,)."""
+        return self._diag.copy()
+
     def with_shift(self, shift: np.ndarray) -> sp.csc_matrix:
         """A + diag(shift); the returned matrix is re-used by the next call."""
         self.matrix.data[self._diag_pos] = self._diag + shift
         return self.matrix
 
 
-def _upper_triangle_solver(cfg: LMSettings) -> bool:
-    """Whether ``cfg.solver`` reads only the upper triangle of the normal matrix (the Cholesky-type ones)."""
-    return cfg.solver in ("auto", "ldl", "cholmod")
+class ReusedFactorization:
+    """The sparse factorisation one solver run keeps between steps, so that LDL^T and CHOLMOD re-use their
+    analysis while the matrix keeps its pattern. ``solver``: "auto", "ldl", "cholmod" (read the upper
+    triangle, see :attr:`upper`) or "lu" (SuperLU of the full matrix, ``permc_spec`` its column ordering)."""
 
-
-class _Factors:
-    """The sparse factorisations one LM run keeps between steps (so that LDL^T and CHOLMOD can re-use their
-    analysis)."""
-
-    def __init__(self, cfg: LMSettings):
-        self.cfg = cfg
+    def __init__(self, solver: str = "auto", permc_spec: str = "COLAMD"):
+        self.solver, self.permc_spec = solver, permc_spec
+        self.upper = solver in ("auto", "ldl", "cholmod")
         self.factor: LDL | Cholesky | None = None
 
     def __call__(self, a: sp.csc_matrix):
-        """Factorise ``a``: its upper triangle for "auto", "ldl" and "cholmod", the full matrix for "lu"."""
-        if _upper_triangle_solver(self.cfg):
+        """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
+        if self.upper:
             if self.factor is None:
-                kind = Cholesky if _resolve(self.cfg.solver, a.shape[0]) == "cholmod" else LDL
+                kind = Cholesky if _resolve(self.solver, a.shape[0]) == "cholmod" else LDL
                 self.factor = kind(a, upper=True)
             else:
                 self.factor = self.factor.refactor(a, upper=True)
             return self.factor
-        options = {"SymmetricMode": True} if self.cfg.permc_spec == "MMD_AT_PLUS_A" else {}
-        return splu(a, permc_spec=self.cfg.permc_spec, options=options)
+        options = {"SymmetricMode": True} if self.permc_spec == "MMD_AT_PLUS_A" else {}
+        return splu(a, permc_spec=self.permc_spec, options=options)
 
 
 class _NormalEquations:
@@ -266,7 +267,7 @@ class _NormalEquations:
     """
 
     def __init__(self, jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, diag: np.ndarray, cfg: LMSettings,
-                 factors: _Factors):
+                 factors: ReusedFactorization):
         n = jac.shape[1]
         jf = jac[:, free]
         self.n, self.free, self.cfg, self.factors = n, free, cfg, factors
@@ -281,7 +282,7 @@ class _NormalEquations:
             self.a12 = a[:self.ns, self.ns:].toarray()
             self.a22 = a[self.ns:, self.ns:].toarray()
             normal = a[:self.ns, :self.ns].tocsc()
-        self.sparse = _Shifted(normal, upper=_upper_triangle_solver(cfg))
+        self.sparse = ShiftedMatrix(normal, upper=factors.upper)
 
     def solve(self, lam: float) -> np.ndarray:
         """The step for damping ``lam``: (n,), zero for the held variables."""
@@ -341,7 +342,7 @@ def levenberg_marquardt(
     history = [cost]
     lam = None
     nu = 2.0
-    factors = _Factors(cfg)
+    factors = ReusedFactorization(cfg.solver, cfg.permc_spec)
     reason, converged = "iteration limit", False
     it = 0
     for it in range(1, cfg.max_iter + 1):

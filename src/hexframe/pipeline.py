@@ -479,7 +479,10 @@ def _rationalize(frame: Frame, surface: NurbsSurface, s: Settings, k: int, callb
                        cluster=s.cluster, angles=s.angles, callback=callback)
 
 
-MERGE_TARGETS_MM = 1e-6  # targets closer than this are one stock length (far below any cutting tolerance)
+# targets closer than this are one stock length: the cut list prints 4 decimals (mm), and at 1e-6 two targets
+# 5e-6 mm apart (an already even frame asked for K = 3) were listed as two classes of the same printed length;
+# the merged targets are re-checked against the tolerance by assess()
+MERGE_TARGETS_MM = 1e-4
 
 
 def _sorted_targets(targets: np.ndarray, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,8 @@ Two methods:
     A bounded Levenberg-Marquardt least-squares fit of every strut length to one common length (a free
     variable, or the user's ``target_length``) over the parameters of every movable node, with the quality
     envelope (node angles, convex and non-inverted cells, nodes inside the domain): a feasibility phase and an
-    exterior-penalty warm start reach it, barriers of decreasing weight then hold it, bounds keep the domain.
+    exterior-penalty warm start reach it, a primal-dual interior point (:mod:`hexframe.interior`) then holds it
+    as constraints while the lengths are equalised, bounds keep the domain.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ from .checks import angle_range, positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
 from .metrics import DEFAULT_ANGLES
-from .optim import LMSettings, levenberg_marquardt
+from .interior import IPSettings, interior_point
+from .optim import LMResult, LMSettings, levenberg_marquardt
 
 __all__ = ["relax", "RelaxResult", "METHODS", "BOUNDARY_MODES", "held_parameters"]
 
@@ -42,11 +44,16 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
-_BARRIER_WEIGHTS = (1.0, 0.1, 0.01, 0.001)  # mm: weights of the envelope barriers in the successive phases
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
-_BARRIER_ITER = 60  # iterations at most per barrier weight: the first phase used to take the whole budget
-_BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the barrier phase starts
+# barrier parameter of the interior-point phase, first and last, times the squared mean strut length (so
+# 1.0 and 1e-8 mm^2 on the thesis case)
+_MU0 = 4e-4
+_MU_MIN = 4e-12
+# the interior point stops at mu_min once a Newton step would lower the cost by less than this fraction: 1e-4
+# took the fixed thesis case from 37 interior iterations to 251 for std 3.239 -> 3.237 mm
+_IP_TOL = 1e-3
+_BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the interior-point phase starts
 # a warm start whose segment to the feasible point keeps less than this is retried with signed angles: the
 # failures measured kept 0.3 % and 1.3 % of the way (cells turned over at a free edge), the successes 24-100 %
 _RETRY_BELOW = 0.05
@@ -182,20 +189,6 @@ def _relax_thesis(frame: Frame, surface, max_iter: int, xtol: float, callback) -
 
 
 # ----------------------------------------------------------------------------------------------- equalize
-def _barrier(slack: np.ndarray, band: float, weight: float) -> tuple[np.ndarray, np.ndarray]:
-    """Residual ``weight (band / slack - 1)^2`` inside the band (0 beyond it, infinite at or below 0).
-
-    Smooth (C1) where the band ends, so a Gauss-Newton model sees a bound coming. Returns r and dr/dslack.
-    """
-    s = slack / band
-    inside = s < 1.0
-    ok = s > 0.0
-    q = np.where(inside & ok, 1.0 / np.where(ok, s, 1.0) - 1.0, 0.0)
-    r = np.where(ok, weight * q * q, np.inf)
-    dr = np.where(inside & ok, -2.0 * weight * q / (np.where(ok, s, 1.0) ** 2 * band), 0.0)
-    return r, dr
-
-
 @dataclass(frozen=True)
 class _Problem:
     """The equalize least-squares problem over the free node parameters (and the common length)."""
@@ -215,8 +208,8 @@ class _Problem:
     lo: float  # radians: the envelope
     hi: float
     margin: float  # radians: how far inside the envelope the feasibility phase aims
-    band: float  # radians: width of the angle barrier
-    turn_band: float  # width of the corner-turn barrier (sine of the turn)
+    length_jac: env.JacobianPattern  # every strut (and the common length's column)
+    envelope_jac: env.JacobianPattern  # every node angle, then every corner turn
 
     def uv(self, x: np.ndarray) -> np.ndarray:
         uv = self.uv0.copy()
@@ -231,8 +224,8 @@ class _Problem:
         2 pi - theta, so that hinges outside the envelope pull it back instead of pushing it further. Only the
         exterior phases (feasibility, warm start) fold: the test flips where a sector's projection passes 180
         degrees, and on a curved surface the 3D angle there is well below 180 (struts rising out of the tangent
-        plane), so folding makes the angle jump (160 -> 200 degrees measured on the thesis surface) and a
-        barrier phase stalls on it. Inside the envelope the corner-turn terms already keep cells convex, and
+        plane), so folding makes the angle jump (160 -> 200 degrees measured on the thesis surface) and the
+        earlier barrier phase stalled on it. Inside the envelope the corner-turn terms already keep cells convex, and
         the raw 3D angle (what ``metrics.quality`` checks) is smooth. ``"signed"``: the angle about the start's
         normals, continuous through 180 degrees (:func:`envelope.signed_angle_terms`); the retry of a failed
         warm start (see :func:`_relax_equalize`). ``None``: the 3D angle.
@@ -283,8 +276,6 @@ class _Problem:
 
     def _lengths(self, x: np.ndarray, d: dict[str, Any]) -> tuple[np.ndarray, sp.csr_matrix]:
         """Length residuals (relative to the free common length, or minus the target) and their Jacobian."""
-        m = self.struts.shape[0]
-        rows = np.arange(m)
         length = d["length"]
         if self.target is None:
             mu = float(x[-1])
@@ -294,12 +285,8 @@ class _Problem:
             mu = self.target
             r_len = length - mu
             g_len = d["g_len"]
-        j_len = env.assemble(rows, self.struts, env.chain_to_uv(g_len, self.struts, d["su"], d["sv"]), self.column,
-                             m, self.n_var)
-        if self.target is None:
-            j_len = j_len + sp.csr_matrix((-self.scale * length / mu**2, (rows, np.full(m, self.n_var - 1))),
-                                          shape=(m, self.n_var))
-        return r_len, j_len
+        g_uv = env.chain_to_uv(g_len, self.struts, d["su"], d["sv"])
+        return r_len, self.length_jac(g_uv, None if self.target is not None else -self.scale * length / mu**2)
 
     def penalty(self, x: np.ndarray, weight: float, margin: float, exterior: str = "fold"
                 ) -> tuple[np.ndarray, sp.csr_matrix]:
@@ -309,22 +296,20 @@ class _Problem:
         r_env, j_env = self._hinges(d, weight * self.scale, margin)
         return np.concatenate([r_len, r_env]), sp.vstack([j_len, j_env], format="csr")
 
-    def objective(self, x: np.ndarray, weight: float) -> tuple[np.ndarray, sp.csr_matrix]:
-        """Strut lengths minus the common length, plus barriers keeping the envelope (infinite outside it)."""
+    def constrained(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix, np.ndarray, sp.csr_matrix]:
+        """Length residuals and the envelope as constraints for :func:`hexframe.interior.interior_point`: r, J,
+        c = [node angles (k,), corner turns (6c,)] and dc/dx (see :meth:`constraint_bounds`)."""
         d = self._measure(x)
         r_len, j_len = self._lengths(x, d)
-        theta, turn = d["theta"], d["turn"]
-        r_lo, dr_lo = _barrier(theta - self.lo, self.band, weight)
-        r_hi, dr_hi = _barrier(self.hi - theta, self.band, weight)
-        k = theta.size
-        a_lo, a_hi = np.flatnonzero(dr_lo), np.flatnonzero(dr_hi)
-        j_lo = self._angle_jac(a_lo, dr_lo[a_lo], d, k)
-        j_hi = self._angle_jac(a_hi, -dr_hi[a_hi], d, k)
-        r_t, dr_t = _barrier(turn, self.turn_band, weight)
-        a_t = np.flatnonzero(dr_t)
-        j_t = self._turn_jac(a_t, dr_t[a_t], d, turn.size)
-        r = np.concatenate([r_len, r_lo, r_hi, r_t])
-        return r, sp.vstack([j_len, j_lo, j_hi, j_t], format="csr")
+        g_ang = env.chain_to_uv(d["g_ang"], self.tri_angle, d["su"], d["sv"])
+        jac = self.envelope_jac(np.concatenate([g_ang, d["g_turn"]]))
+        return r_len, j_len, np.concatenate([d["theta"], d["turn"]]), jac
+
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of :meth:`constrained`'s c: angles in [lo, hi], corner turns above 0."""
+        k, t = self.tri_angle.shape[0], self.tri_turn.shape[0]
+        return (np.concatenate([np.full(k, self.lo), np.zeros(t)]),
+                np.concatenate([np.full(k, self.hi), np.full(t, np.inf)]))
 
     def worst(self, x: np.ndarray) -> dict[str, float]:
         """Largest length residual (mm) and the smallest slacks to the envelope (degrees; corner-turn sine)."""
@@ -348,8 +333,7 @@ class _Problem:
         return bool(np.all(theta > self.lo) and np.all(theta < self.hi) and np.all(turn > 0.0))
 
 
-def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | None, margin: float,
-             band: float) -> _Problem:
+def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | None, margin: float) -> _Problem:
     free = ~held
     column = np.full(held.shape, -1, dtype=np.int64)
     column[free] = np.arange(int(free.sum()))
@@ -361,12 +345,15 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
     normal = np.cross(su, sv)
     orient = env.sector_orientation(np.asarray(frame.nodes), normal, tri)
     unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    struts, corners = np.asarray(frame.struts), env.corner_triplets(frame.cells)
     return _Problem(
         surface=surface, uv0=np.array(frame.uv, dtype=np.float64), free=free, column=column,
-        struts=np.asarray(frame.struts), tri_angle=tri, orient=orient, axis=orient[:, None] * unit[tri[:, 0]],
-        tri_turn=env.corner_triplets(frame.cells),
+        struts=struts, tri_angle=tri, orient=orient, axis=orient[:, None] * unit[tri[:, 0]],
+        tri_turn=corners,
         n_var=n_var, target=target, scale=scale, lo=math.radians(angles[0]), hi=math.radians(angles[1]),
-        margin=math.radians(margin), band=math.radians(band), turn_band=math.sin(math.radians(band)),
+        margin=math.radians(margin),
+        length_jac=env.JacobianPattern(struts, column, n_var, None if target is not None else n_var - 1),
+        envelope_jac=env.JacobianPattern(np.concatenate([tri, corners]), column, n_var),
     )
 
 
@@ -375,8 +362,9 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
     """The point ``inside + a (target - inside)``, ``a`` = 0.9 times the largest ``a`` in [0, 1] (bisection) that
     is strictly inside the envelope (``target`` itself, a = 1, if it is inside), and ``a``; ``inside`` must be.
 
-    The 0.9 keeps the barrier phase off the envelope's edge: started on it (slack ~1e-9) every step was rejected
-    on the fixed thesis case with a 6-degree warm start (std stuck at 10.4 mm; 3.69 mm with the back-off).
+    The 0.9 keeps the interior point off the envelope's edge: started on it (slack ~1e-9) every step of the
+    earlier barrier phase was rejected on the fixed thesis case with a 6-degree warm start (std stuck at
+    10.4 mm; 3.69 mm with the back-off).
     """
     if prob.strictly_inside(target):
         return target, 1.0
@@ -391,9 +379,11 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
-                    band: float, warm_starts: tuple[float, ...], ftol: float, solver: str | None,
-                    callback) -> dict[str, Any]:
-    prob = _problem(frame, surface, held, angles, target, margin, band)
+                    warm_starts: tuple[float, ...], ftol: float, solver: str | None, callback) -> dict[str, Any]:
+    prob = _problem(frame, surface, held, angles, target, margin)
+    # the interior point's steps need exact solves; its matrix holds every constraint, and CHOLMOD factorised it
+    # in 7.2 ms against 10.3 ms for LDL^T at 1e3 nodes
+    direct = "cholmod" if solver in (None, "cg") else solver
     if solver is None:
         solver = "cg" if prob.n_var > _DIRECT_LIMIT else "ldl"
     (u0, u1), (v0, v1) = surface.domain
@@ -412,25 +402,35 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     total, limit, history, phases = 0, max_iter, [], []
     x_start = x.copy()
 
-    def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None):
+    def record(res, label: str, weight: float | None) -> None:
         nonlocal x, total
-        offset = total
-
-        def progress(i, cost):
-            if callback is not None:
-                callback(offset + i, cost)
-
-        budget = limit - total if cap is None else min(limit - total, cap)
-        res = levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress,
-                                  settings=LMSettings(max_iter=max(budget, 1), ftol=ftol,
-                                                      cost_target=cost_target, solver=solver,
-                                                      cg_rtol=_CG_RTOL))
         x = res.x
         total += res.iterations
         history.extend(res.history)
         phases.append({"phase": label, "weight": weight, "iterations": res.iterations, "cost": res.cost,
                        "reason": res.reason, "converged": res.converged})
         log.debug("equalize %s: %s after %d iterations, cost %.3e", label, res.reason, res.iterations, res.cost)
+
+    def progress(offset: int):
+        return None if callback is None else (lambda i, cost: callback(offset + i, cost))
+
+    def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None) -> None:
+        budget = limit - total if cap is None else min(limit - total, cap)
+        record(levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress(total),
+                                   settings=LMSettings(max_iter=max(budget, 1), ftol=ftol, cost_target=cost_target,
+                                                       solver=solver, cg_rtol=_CG_RTOL)), label, weight)
+
+    def run_interior() -> LMResult:
+        # the first barrier weight: _MU0 scale^2, or the cost per slack if lower (an already even frame, such as
+        # a regular grid on a plane, is then left where it is instead of being pushed off by the barrier)
+        r_len, _ = prob._lengths(x, prob._measure(x))
+        per_slack = 0.5 * float(r_len @ r_len) / (2 * prob.tri_angle.shape[0] + prob.tri_turn.shape[0])
+        mu_min = _MU_MIN * prob.scale**2
+        settings = IPSettings(max_iter=max(limit - total, 1), mu0=max(mu_min, min(_MU0 * prob.scale**2, per_slack)),
+                              mu_min=mu_min, tol=_IP_TOL, solver=direct)
+        res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
+                             settings=settings, callback=progress(total))
+        record(res, "equalize", None)
         return res
 
     # 1. feasibility: pull every angle and corner inside the envelope (nothing else), unless already there
@@ -443,10 +443,11 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     else:
         # 2. warm starts: from the start, equal lengths under an exterior envelope penalty of rising weight (it
         # may end slightly outside); then 0.9 of the way to the furthest point towards it on the segment from the
-        # feasible point that is still strictly inside. The barriers alone stall near the feasible point (many
-        # active bounds). Each margin in warm_starts is one attempt with its own iteration budget; the feasible
-        # result with the most equal lengths is kept. An attempt whose segment keeps less than _RETRY_BELOW of
-        # the way (its warm start ended with cells turned over) is followed by one with signed angles.
+        # feasible point that is still strictly inside. The interior point alone, from the feasible point, took
+        # 60-200 iterations for results no better on the whole (docs/relax.md). Each margin in warm_starts is
+        # one attempt with its own iteration budget; the feasible result with the most equal lengths is kept.
+        # An attempt whose segment keeps less than _RETRY_BELOW of the way (its warm start ended with cells
+        # turned over) is followed by one with signed angles.
         x_feasible = x.copy()
         best = None
         attempts = [(m, "fold") for m in warm_starts]
@@ -463,12 +464,10 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             x, kept = _furthest_inside(prob, x_feasible, x)
             if kept < _RETRY_BELOW and measure == "fold":
                 attempts.append((pen_margin, "signed"))
-            # 3. equal lengths, interior-point style: barriers of decreasing weight keep the envelope throughout
-            reason, converged = "iteration limit (spent before the barrier phase)", False
-            for weight in _BARRIER_WEIGHTS:
-                if total >= limit:
-                    break
-                res = run(lambda z, w=weight: prob.objective(z, w), -1.0, "equalize", weight, _BARRIER_ITER)
+            # 3. equal lengths inside the envelope: a primal-dual interior point holds every constraint
+            reason, converged = "iteration limit (spent before the interior-point phase)", False
+            if total < limit:
+                res = run_interior()
                 reason, converged = res.reason, res.converged
             r_len, _ = prob._lengths(x, prob._measure(x))
             spread = float(r_len @ r_len)
@@ -503,7 +502,6 @@ def relax(
     tol: float = 0.1,
     max_iter: int | None = None,
     margin: float = 0.5,
-    band: float = 5.0,
     warm_starts: tuple[float, ...] = (8.0,),
     linear_solver: str | None = None,
     ftol: float = 1e-6,
@@ -534,9 +532,6 @@ def relax(
     margin : float
         ``equalize``: when the start lies outside the envelope, the feasibility phase aims this many degrees
         inside ``angles`` (and at a corner turn of at least this many degrees).
-    band : float
-        ``equalize``: width (degrees) of the barriers that keep every angle inside ``angles`` and every cell
-        corner convex while the lengths are equalised.
     warm_starts : sequence of float
         ``equalize``: the margins (degrees) of the warm starts, one attempt each (see docs/relax.md); the
         feasible result with the most equal lengths is kept. One start at 8 degrees by default; (6, 8, 10)
@@ -589,7 +584,7 @@ def relax(
         held = held_parameters(frame, surface, boundary)
         out = _relax_equalize(frame, surface, held, (lo, hi), target,
                               positive_int(300 if max_iter is None else max_iter, "max_iter"), margin,
-                              positive_number(band, "band"), _check_warm_starts(warm_starts, hi - lo),
+                              _check_warm_starts(warm_starts, hi - lo),
                               positive_number(ftol, "ftol"), linear_solver, callback)
     new = frame.with_nodes(out["nodes"], out["uv"])
     movement = np.linalg.norm(new.nodes - frame.nodes, axis=1)

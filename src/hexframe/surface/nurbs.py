@@ -290,7 +290,7 @@ class NurbsSurface:
         return grids[0], grids[1]
 
     def closest_point(
-        self, points, *, iterations: int = 30, tol: float = 1e-7
+        self, points, *, iterations: int = 30, tol: float = 1e-10
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Closest surface point to each of ``points``.
 
@@ -307,7 +307,8 @@ class NurbsSurface:
         ----------
         points : (k, 3) float
         iterations : int, Newton iterations at most
-        tol : float, step size in parameter space (relative to the domain) at which a point has converged
+        tol : float, step size in parameter space (relative to the domain) at which a point has converged; at
+            1e-7 a node 1e-8 inside an edge was left on the edge, 3.7e-5 mm off the surface
 
         Returns
         -------

@@ -1,0 +1,213 @@
+"""A primal-dual interior-point method for inequality-constrained nonlinear least squares.
+
+``min_x 1/2 |r(x)|^2`` subject to ``c_lo <= c(x) <= c_hi`` (either side may be infinite) and box bounds
+``lower <= x <= upper``, started strictly inside the constraints. Each iteration solves one sparse system
+
+    (J^T J + A^T Sigma A + lam D) dx = -(J^T r - A^T w),     Sigma = Z / S,  w = mu / s_lo - mu / s_hi
+
+(Gauss-Newton for the residuals, the primal-dual barrier Hessian for the constraints, A = dc/dx; D the
+diagonal of J^T J, lam a small Levenberg damping) and takes a backtracking Armijo step on the barrier
+merit ``1/2 |r|^2 - mu sum log s`` that keeps every slack ``s`` positive. The duals ``z`` follow the Newton
+step with their own fraction-to-boundary step length. The barrier parameter ``mu`` drops by ``kappa`` (at most
+once per iteration, re-using the factorisation) when the Newton decrement says the barrier problem is solved.
+The constraints' curvature (sum z_i d2c_i) is left out of the matrix, so convergence near a curved active
+constraint is linear. Every constraint is in the matrix at every
+iteration, so its sparsity pattern never changes and the factorisation's analysis is done once.
+
+Box bounds are kept as in :func:`hexframe.optim.levenberg_marquardt`: a variable on its bound with the merit
+gradient pointing outward is held, and trial points are projected onto the box.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .optim import LMResult, ReusedFactorization, ShiftedMatrix
+
+__all__ = ["IPSettings", "interior_point"]
+
+log = logging.getLogger("hexframe")
+
+ConstrainedFn = Callable[[np.ndarray], tuple[np.ndarray, sp.spmatrix, np.ndarray, sp.spmatrix]]
+
+
+@dataclass(frozen=True)
+class IPSettings:
+    """Barrier schedule and stopping rules of :func:`interior_point` (``mu`` in the cost's units).
+
+    max_iter : iterations at most
+    mu0, mu_min : first and last barrier parameter
+    kappa : ``mu <- kappa mu`` once the barrier problem is solved (Newton decrement below ``inner_tol``)
+    inner_tol : a barrier problem counts as solved when the full Newton step's model decrease (twice it: the
+        Newton decrement squared) is below ``inner_tol`` times (cost + mu * number of slacks)
+    tol : the last one (at ``mu_min``) when it is below ``tol`` times that
+    ftol : at ``mu_min``, also stop when an iteration lowers the merit by less than this fraction
+    tau : fraction-to-boundary factor for slacks and duals
+    lam0 : Levenberg damping times the diagonal of J^T J, raised (x4, at most to 1) when a step must be cut
+        back and lowered (/3) when a full step is accepted. The constraints' part of the diagonal is left out,
+        and the cap kept: both made the damping stall the steps along an active curved constraint (the
+        Gauss-Newton model does not see its curvature, so such steps are cut back)
+    solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "ldl", "cholmod")
+    """
+
+    max_iter: int = 200
+    mu0: float = 1.0
+    mu_min: float = 1e-8
+    kappa: float = 0.2
+    inner_tol: float = 1e-3
+    tol: float = 1e-10
+    ftol: float = 1e-12
+    tau: float = 0.995
+    lam0: float = 1e-6
+    solver: str = "auto"
+
+
+def _slacks(c: np.ndarray, lo_idx: np.ndarray, hi_idx: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    return c[lo_idx] - c_lo[lo_idx], c_hi[hi_idx] - c[hi_idx]
+
+
+def interior_point(
+    fun: ConstrainedFn,
+    x0: np.ndarray,
+    c_lo: np.ndarray,
+    c_hi: np.ndarray,
+    *,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    settings: IPSettings | None = None,
+    callback: Callable[[int, float], None] | None = None,
+) -> LMResult:
+    """Minimise 1/2 |r(x)|^2 subject to c_lo <= c(x) <= c_hi and lower <= x <= upper.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x) -> (r, J, c, A)``: residuals r (k,), their Jacobian J (k, n), constraint values c (m,) and their
+        Jacobian A (m, n), both sparse with a pattern that does not depend on x.
+    x0 : (n,) float, strictly inside the constraints (ValueError otherwise), projected onto the box
+    c_lo, c_hi : (m,) float, constraint bounds (-inf / inf for none)
+    lower, upper : (n,) float, optional box bounds
+    settings : IPSettings
+    callback : callable, optional, ``callback(iteration, cost)`` after every accepted step
+
+    Returns
+    -------
+    LMResult
+        ``cost`` and ``history`` are 1/2 |r|^2 (the barrier terms excluded).
+    """
+    cfg = IPSettings() if settings is None else settings
+    t0 = time.perf_counter()
+    n = x0.size
+    lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, dtype=np.float64)
+    hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=np.float64)
+    c_lo, c_hi = np.asarray(c_lo, dtype=np.float64), np.asarray(c_hi, dtype=np.float64)
+    lo_idx, hi_idx = np.flatnonzero(np.isfinite(c_lo)), np.flatnonzero(np.isfinite(c_hi))
+    n_slack = lo_idx.size + hi_idx.size
+    x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
+    r, jac, c, a = fun(x)
+    s_lo, s_hi = _slacks(c, lo_idx, hi_idx, c_lo, c_hi)
+    if np.any(s_lo <= 0.0) or np.any(s_hi <= 0.0):
+        raise ValueError("interior_point: the start is not strictly inside the constraints")
+    mu = cfg.mu0
+    z_lo, z_hi = mu / s_lo, mu / s_hi
+
+    def merit(r, s_lo, s_hi, mu):
+        return 0.5 * float(r @ r) - mu * (float(np.sum(np.log(s_lo))) + float(np.sum(np.log(s_hi))))
+
+    cost = 0.5 * float(r @ r)
+    phi = merit(r, s_lo, s_hi, mu)
+    history = [cost]
+    lam = cfg.lam0
+    factor = ReusedFactorization(cfg.solver)
+    reason, converged, it = "iteration limit", False, 0
+    m = c.size
+    for it in range(1, cfg.max_iter + 1):
+        sigma = np.zeros(m)
+        sigma[lo_idx] += z_lo / s_lo
+        sigma[hi_idx] += z_hi / s_hi
+        g_res = jac.T @ r
+        d_res = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()  # damping: J^T J's diagonal (Sigma's would
+        d_res = np.maximum(d_res, 1e-12 * max(d_res.max(initial=0.0), 1.0))  # stall the tangential steps)
+        stacked = sp.vstack([jac, sp.diags(np.sqrt(sigma)) @ a], format="csr")
+        normal = (stacked.T @ stacked).tocsc()
+        solved = None
+        for attempt in range(2):  # the Newton step; a solved barrier problem lowers mu once and re-solves
+            w = np.zeros(m)
+            w[lo_idx] += mu / s_lo
+            w[hi_idx] -= mu / s_hi
+            grad = g_res - a.T @ w
+            held = ((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0))
+            free = np.flatnonzero(~held)
+            if solved is None or not np.array_equal(free, solved[0]):  # same matrix unless the held set moved
+                sub = normal if free.size == n else normal[free][:, free].tocsc()
+                shifted = ShiftedMatrix(sub, upper=factor.upper)
+                shift = lam * d_res[free] + 1e-15 * (1.0 + shifted.diagonal().max(initial=0.0))
+                solved = (free, factor(shifted.with_shift(shift)))
+            dx = np.zeros(n)
+            dx[free] = solved[1].solve(-grad[free])
+            predicted = -float(grad @ dx)  # twice the model decrease (the Newton decrement squared)
+            solved_barrier = predicted <= cfg.inner_tol * (cost + mu * n_slack)
+            if attempt or not solved_barrier or mu <= cfg.mu_min:
+                break
+            mu = max(cfg.mu_min, cfg.kappa * mu)
+        phi = merit(r, s_lo, s_hi, mu)
+        if mu <= cfg.mu_min and predicted <= cfg.tol * (cost + mu * n_slack):
+            reason, converged, it = "solved: Newton decrement below tol at mu_min", True, it - 1
+            break
+        adx = a @ dx
+        d_lo, d_hi = adx[lo_idx], -adx[hi_idx]
+        # linearised fraction to the boundary of the slacks, then backtracking on the true ones
+        alpha = 1.0
+        for s, ds in ((s_lo, d_lo), (s_hi, d_hi)):
+            neg = ds < 0
+            if neg.any():
+                alpha = min(alpha, float(np.min(-cfg.tau * s[neg] / ds[neg])))
+        accepted = False
+        for _ in range(40):
+            x_new = np.clip(x + alpha * dx, lo, hi)
+            step = x_new - x
+            r_new, jac_new, c_new, a_new = fun(x_new)
+            sl_new, sh_new = _slacks(c_new, lo_idx, hi_idx, c_lo, c_hi)
+            if np.all(sl_new > 0.0) and np.all(sh_new > 0.0):
+                phi_new = merit(r_new, sl_new, sh_new, mu)
+                if phi_new <= phi + 1e-4 * float(grad @ step):
+                    accepted = True
+                    break
+            alpha *= 0.5
+        if not accepted:
+            reason, converged = "no decrease possible along the Newton step (working precision)", True
+            break
+        lam = max(lam / 3.0, 1e-12) if alpha == 1.0 else min(lam * 4.0, 1.0)
+        # duals: the Newton step with its own fraction to the boundary, kept near mu / s
+        dz_lo = mu / s_lo - z_lo - z_lo / s_lo * d_lo
+        dz_hi = mu / s_hi - z_hi - z_hi / s_hi * d_hi
+        alpha_z = 1.0
+        for z, dz in ((z_lo, dz_lo), (z_hi, dz_hi)):
+            neg = dz < 0
+            if neg.any():
+                alpha_z = min(alpha_z, float(np.min(-cfg.tau * z[neg] / dz[neg])))
+        decrease = phi - phi_new
+        x, r, jac, c, a = x_new, r_new, jac_new, c_new, a_new
+        s_lo, s_hi, phi = sl_new, sh_new, phi_new
+        z_lo = np.clip(z_lo + alpha_z * dz_lo, 1e-10 * mu / s_lo, 1e10 * mu / s_lo)
+        z_hi = np.clip(z_hi + alpha_z * dz_hi, 1e-10 * mu / s_hi, 1e10 * mu / s_hi)
+        cost = 0.5 * float(r @ r)
+        history.append(cost)
+        log.debug('IP %d: cost %.6g mu %.2e alpha %.3g alpha_z %.3g lam %.1e held %d', it, cost, mu, alpha, alpha_z, lam, n - free.size)
+        if callback is not None:
+            callback(it, cost)
+        if mu <= cfg.mu_min and decrease <= cfg.ftol * max(abs(phi + decrease), 1e-300):
+            reason, converged = "relative decrease below ftol at mu_min", True
+            break
+    else:
+        it = cfg.max_iter
+    seconds = time.perf_counter() - t0
+    log.debug("IP: %s after %d iterations, cost %.3e, mu %.1e, %.2fs", reason, it, cost, mu, seconds)
+    return LMResult(x, cost, r, it, converged, reason, history, seconds)

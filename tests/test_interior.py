@@ -1,0 +1,67 @@
+"""The primal-dual interior-point engine on problems with known answers."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from hexframe.interior import IPSettings, interior_point
+
+
+def _disk(point: np.ndarray):
+    """min 1/2 |x - point|^2 subject to |x|^2 <= 1 and x_0 >= -0.5: residuals x - point, one quadratic and one
+    linear constraint."""
+
+    def fun(x):
+        c = np.array([x @ x, x[0]])
+        a = sp.csr_matrix(np.vstack([2.0 * x, np.eye(x.size)[0]]))
+        return x - point, sp.identity(x.size, format="csr"), c, a
+
+    return fun, np.array([-np.inf, -0.5]), np.array([1.0, np.inf])
+
+
+@pytest.mark.parametrize("solver", ["ldl", "cholmod"])
+def test_projection_onto_a_disk(solver):
+    point = np.array([3.0, 4.0, 0.0])
+    fun, lo, hi = _disk(point)
+    res = interior_point(fun, np.zeros(3), lo, hi, settings=IPSettings(solver=solver, mu_min=1e-12))
+    assert res.converged
+    np.testing.assert_allclose(res.x, point / 5.0, atol=1e-5)
+    assert res.x @ res.x < 1.0  # strictly inside all along
+
+
+def test_inactive_constraints_leave_the_unconstrained_answer():
+    point = np.array([0.2, -0.1, 0.3])
+    fun, lo, hi = _disk(point)
+    res = interior_point(fun, np.zeros(3), lo, hi, settings=IPSettings(mu_min=1e-12))
+    np.testing.assert_allclose(res.x, point, atol=1e-6)
+
+
+def test_the_linear_lower_bound_is_held():
+    point = np.array([-3.0, 0.1, 0.0])  # nearest disk point has x_0 < -0.5: the lower bound binds
+    fun, lo, hi = _disk(point)
+    res = interior_point(fun, np.zeros(3), lo, hi, settings=IPSettings(mu_min=1e-12))
+    assert res.x[0] == pytest.approx(-0.5, abs=1e-5)
+    assert res.x[1] == pytest.approx(0.1, abs=1e-5)
+
+
+def test_box_bounds_hold_variables_on_them():
+    point = np.array([3.0, 4.0, 0.0])
+    fun, lo, hi = _disk(point)
+    res = interior_point(fun, np.zeros(3), lo, hi, lower=np.full(3, -1.0), upper=np.array([0.1, 1.0, 1.0]),
+                         settings=IPSettings(mu_min=1e-12))
+    assert res.x[0] == pytest.approx(0.1, abs=1e-9)
+    assert res.x[1] == pytest.approx(np.sqrt(1.0 - 0.01), abs=1e-4)
+
+
+def test_history_and_callback_follow_the_cost():
+    fun, lo, hi = _disk(np.array([3.0, 4.0, 0.0]))
+    seen = []
+    res = interior_point(fun, np.zeros(3), lo, hi, callback=lambda i, cost: seen.append((i, cost)))
+    assert [c for _, c in seen] == res.history[1:]
+    assert res.cost == pytest.approx(0.5 * float(res.residuals @ res.residuals))
+
+
+def test_an_infeasible_start_is_refused():
+    fun, lo, hi = _disk(np.ones(3))
+    with pytest.raises(ValueError, match="strictly inside"):
+        interior_point(fun, np.full(3, 2.0), lo, hi)
