@@ -10,9 +10,10 @@ diagonal of J^T J, lam a small Levenberg damping) and takes a backtracking Armij
 merit ``1/2 |r|^2 - mu sum log s`` that keeps every slack ``s`` positive. The duals ``z`` follow the Newton
 step with their own fraction-to-boundary step length. The barrier parameter ``mu`` drops by ``kappa`` (at most
 once per iteration, re-using the factorisation) when the Newton decrement says the barrier problem is solved.
-The constraints' curvature (sum z_i d2c_i) is left out of the matrix, so convergence near a curved active
-constraint is linear. Every constraint is in the matrix at every
-iteration, so its sparsity pattern never changes and the factorisation's analysis is done once.
+Every constraint is in the matrix at every iteration, so its sparsity pattern never changes and the
+factorisation's analysis is done once. Second derivatives are left out, of the residuals (sum r_i d2r_i) and
+of the constraints (sum z_i d2c_i), so convergence is linear where the residuals stay large or an active
+constraint is curved.
 
 Box bounds are kept as in :func:`hexframe.optim.levenberg_marquardt`: a variable on its bound with the merit
 gradient pointing outward is held, and trial points are projected onto the box.
@@ -70,6 +71,7 @@ class IPSettings:
 
 def _slacks(c: np.ndarray, lo_idx: np.ndarray, hi_idx: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances to the finite lower bounds (c - c_lo at lo_idx) and upper bounds (c_hi - c at hi_idx)."""
     return c[lo_idx] - c_lo[lo_idx], c_hi[hi_idx] - c[hi_idx]
 
 
@@ -200,7 +202,8 @@ def interior_point(
         z_hi = np.clip(z_hi + alpha_z * dz_hi, 1e-10 * mu / s_hi, 1e10 * mu / s_hi)
         cost = 0.5 * float(r @ r)
         history.append(cost)
-        log.debug('IP %d: cost %.6g mu %.2e alpha %.3g alpha_z %.3g lam %.1e held %d', it, cost, mu, alpha, alpha_z, lam, n - free.size)
+        log.debug("IP %d: cost %.6g, mu %.2e, step %.3g, dual step %.3g, damping %.1e, %d held", it, cost, mu,
+                  alpha, alpha_z, lam, n - free.size)
         if callback is not None:
             callback(it, cost)
         if mu <= cfg.mu_min and decrease <= cfg.ftol * max(abs(phi + decrease), 1e-300):

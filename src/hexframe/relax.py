@@ -31,8 +31,8 @@ from . import metrics
 from .checks import angle_range, positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
-from .metrics import DEFAULT_ANGLES
 from .interior import IPSettings, interior_point
+from .metrics import DEFAULT_ANGLES
 from .optim import LMResult, LMSettings, levenberg_marquardt
 
 __all__ = ["relax", "RelaxResult", "METHODS", "BOUNDARY_MODES", "held_parameters"]
