@@ -2,10 +2,35 @@
 
 from __future__ import annotations
 
+import importlib
 import time
+
+import numpy as np
 
 import hexframe as hf
 from common import emit, peak_rss_mb, quick, reference_note
+from hexframe.interior import IPSettings, interior_point
+
+relax_mod = importlib.import_module("hexframe.relax")  # the module (hexframe.relax is the function)
+
+
+def _interior_iteration(srf, frame) -> tuple[float, int] | None:
+    """Seconds per interior-point iteration on ``frame`` (boundary fixed), from its own start when that is
+    inside the envelope: 6 iterations less 1 (the first also does the symbolic analysis), and the unknowns."""
+    prob = relax_mod._problem(frame, srf, relax_mod.held_parameters(frame, srf, "fixed"), (60.0, 165.0), None, 0.5)
+    x = np.append(prob.uv0[prob.free], prob.scale)
+    if not prob.strictly_inside(x):
+        return None
+    (u0, u1), (v0, v1) = srf.domain
+    lower = np.append(np.broadcast_to(np.array([u0, v0]), prob.uv0.shape)[prob.free], 1e-9 * prob.scale)
+    upper = np.append(np.broadcast_to(np.array([u1, v1]), prob.uv0.shape)[prob.free], np.inf)
+    times = []
+    for n_it in (1, 6):
+        settings = IPSettings(max_iter=n_it, mu0=relax_mod._MU0 * prob.scale**2, solver="cholmod")
+        t0 = time.perf_counter()
+        interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper, settings=settings)
+        times.append(time.perf_counter() - t0)
+    return (times[1] - times[0]) / 5.0, prob.n_var
 
 
 def _thesis_case(srf) -> None:
@@ -45,6 +70,10 @@ def _scaling(srf) -> None:
         n_it = max(res.report["iterations"], 1)
         emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes: time per iteration ({n_it} it, "
              f"{res.report['reason'][:40]})", t / n_it, "s", "linear in n", "", None)
+        timed = _interior_iteration(srf, frame)
+        if timed is not None:
+            emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes: time per interior-point iteration "
+                 f"({timed[1]:,} unknowns, CHOLMOD)", timed[0], "s", "linear in n", reference_note(), None)
     if not quick():
         frame = hf.tessellate(srf, cells=sizes[-1])
         iters = 20
