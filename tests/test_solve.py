@@ -126,6 +126,51 @@ def test_given_fixed_targets_are_kept(thesis):
 
 # --- the quality bar on the seed's case -------------------------------------------------------------------
 
+def test_angle_values_jacobian_matches_finite_differences(thesis):
+    """The envelope as constraints for the tightening: every node angle, full rows."""
+    f = hf.tessellate(thesis, cells=(3, 3))
+    n = f.n_nodes
+    rng = np.random.default_rng(2)
+    uv = 0.5 + 0.9 * (f.uv - 0.5) + rng.normal(0, 1e-3, (n, 2))
+    terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 1)
+
+    def fun(z):
+        u = z.reshape(n, 3)
+        x, dx = st.positions(thesis, u)
+        return st.assemble([st.angle_values(terms, x, dx)], 3 * n)
+
+    z = np.column_stack([uv, rng.normal(0, 5, n)]).ravel()
+    theta, jac = fun(z)
+    assert theta.size == terms.triples.shape[0] and np.all((theta > 0) & (theta < np.pi))
+    assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * np.abs(jac.toarray()).max()
+
+
+def test_tighten_spends_the_tolerance_on_the_surface(thesis):
+    """The seed grid at num = 20, K = 1, sliding boundary: the solve meets the tolerance exactly but leaves nodes
+    up to 20 mm off the surface; the tightening moves every strut within the tolerance instead and brings the
+    worst node to 0.34 mm (measured; 4.2 mm without its curvature model, after 300 iterations)."""
+    f = hf.tessellate(thesis, layout="thesis", num=20)
+    plain = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide", tighten=False)
+    rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide")
+    assert plain.converged and plain.report["deviation_max"] > 10.0 and plain.report["tighten"] == {"ran": False}
+    rep = rat.report
+    assert rat.converged, rep["reason"]
+    assert rep["tighten"]["ran"] and rep["tighten"]["adopted"]
+    assert rep["tighten"]["deviation_max_before"] == pytest.approx(plain.report["deviation_max"])
+    assert rep["max_length_error"] <= 0.1 and rep["struts_outside_tol"] == 0
+    assert rep["deviation_max"] < 1.0
+    assert rep["quality"]["ok"]
+    roles = slide_roles(f, thesis)  # (u free, v free) of the boundary nodes
+    on_u = np.asarray(f.boundary) & ~roles[:, 0]  # boundary nodes holding u stay on their iso-line
+    np.testing.assert_allclose(rat.frame.uv[on_u, 0], f.uv[on_u, 0], atol=1e-12)
+
+
+def test_tighten_leaves_an_on_surface_result_alone(thesis, seed_frame):
+    rat = hf.rationalize(hf.tessellate(thesis, layout="thesis", num=16), thesis, lengths=2, tol=0.1,
+                         boundary="slide")
+    assert rat.converged and rat.report["deviation_max"] < 1e-3 and rat.report["tighten"] == {"ran": False}
+
+
 def test_thesis_k3_slide_quality_bar(thesis, seed_frame):
     rat = hf.rationalize(seed_frame, thesis, lengths=3, tol=0.1, boundary="slide")
     rep = rat.report

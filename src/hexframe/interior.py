@@ -85,6 +85,7 @@ def interior_point(
     upper: np.ndarray | None = None,
     settings: IPSettings | None = None,
     callback: Callable[[int, float], None] | None = None,
+    curvature: Callable[[np.ndarray, np.ndarray], sp.spmatrix] | None = None,
 ) -> LMResult:
     """Minimise 1/2 |r(x)|^2 subject to c_lo <= c(x) <= c_hi and lower <= x <= upper.
 
@@ -98,6 +99,10 @@ def interior_point(
     lower, upper : (n,) float, optional box bounds
     settings : IPSettings
     callback : callable, optional, ``callback(iteration, cost)`` after every accepted step
+    curvature : callable, optional
+        ``curvature(x, y) -> (n, n)`` sparse positive semidefinite, with a pattern inside that of J^T J + A^T A,
+        added to the matrix: a model of the constraints' curvature for the multipliers ``y = z_lo - z_hi`` (m,)
+        (a positive semidefinite one keeps the matrix definite)
 
     Returns
     -------
@@ -138,7 +143,13 @@ def interior_point(
         d_res = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()  # damping: J^T J's diagonal (Sigma's would
         d_res = np.maximum(d_res, 1e-12 * max(d_res.max(initial=0.0), 1.0))  # stall the tangential steps)
         stacked = sp.vstack([jac, sp.diags(np.sqrt(sigma)) @ a], format="csr")
-        normal = (stacked.T @ stacked).tocsc()
+        normal = stacked.T @ stacked
+        if curvature is not None:
+            y = np.zeros(m)
+            y[lo_idx] += z_lo
+            y[hi_idx] -= z_hi
+            normal = normal + curvature(x, y)
+        normal = normal.tocsc()
         solved = None
         for attempt in range(2):  # the Newton step; a solved barrier problem lowers mu once and re-solves
             w = np.zeros(m)

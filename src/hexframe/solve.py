@@ -31,9 +31,10 @@ from .checks import angle_range, positive_int, positive_number
 from .cluster import CLUSTER_METHODS, Clustering, cluster, cover_count
 from .errors import SettingsError
 from .frame import Frame
+from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt
 from .relax import held_parameters
-from .solve_terms import Terms, angle, angle_triples, assemble, closeness, length, positions
+from .solve_terms import Terms, angle, angle_triples, angle_values, assemble, closeness, length, positions
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts"]
 
@@ -155,6 +156,8 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.where(left, i - 1, i).astype(np.int64)
 
 
+_TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize spends the tolerance on it
+_TIGHTEN_ITER = 300  # interior-point iterations at most for it
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
     # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
@@ -351,6 +354,73 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
     return x, uvh[:, :2].copy(), tg.copy(), assignment, info
 
 
+def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray, *, boundary: str,
+             held_targets: np.ndarray, band: float, angles: tuple[float, float], max_iter: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict] | None:
+    """Spend the tolerance on the surface: minimise sum h^2 (the nodes' offsets from their foot points) with
+    every strut within ``band`` of its target and every node angle inside ``angles``, by a primal-dual interior
+    point from the solve's result (:mod:`hexframe.interior`); targets move too unless held, the assignment
+    stays. The length constraints' curvature is modelled (its positive semidefinite Gauss-Newton part): without
+    it the steps along the curved band were cut to 1e-2 and 300 iterations left the thesis grid at num = 20,
+    K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194. Returns x (n, 3), uv (n, 2), targets and
+    figures, or None when the result is not strictly inside those constraints (nothing to start from)."""
+    n, k = frame.n_nodes, targets.size
+    uvh = np.column_stack([frame.uv, np.zeros(n)])
+    x0, dx0 = positions(surface, uvh)
+    uvh[:, 2] = np.einsum("ij,ij->i", frame.nodes - x0, dx0[:, :, 2])
+    z = np.concatenate([uvh.ravel(), np.asarray(targets, dtype=np.float64)])
+    prob = _Problem(frame, surface, k, boundary, held_targets, False)
+    terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k)
+    m, a = frame.n_struts, terms.triples.shape[0]
+    c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0]))])
+    c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1]))])
+
+    def fun(zr):
+        uvh_, tg_ = prob.split(prob.full(z, zr))
+        x, dx = positions(surface, uvh_)
+        r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
+        c, con = assemble([length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)], prob.free_idx.size,
+                          prob.colmap)
+        return r, jac, c, con
+
+    a_, b_ = frame.struts[:, 0], frame.struts[:, 1]
+    cols = np.concatenate([3 * a_[:, None] + np.arange(3), 3 * b_[:, None] + np.arange(3)], axis=1)  # (m, 6)
+    cmap = prob.colmap[cols]
+
+    def curvature(zr, y):
+        """|y_s| d2L_s in (u, v, h), through the positions' first derivatives only (the Gauss-Newton part of
+        each strut length's Hessian, P / L with P the projection across the strut): positive semidefinite."""
+        uvh_, _ = prob.split(prob.full(z, zr))
+        x, dx = positions(surface, uvh_)
+        d = x[b_] - x[a_]
+        ln = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        e = d / ln[:, None]
+        proj = (np.eye(3)[None] - e[:, :, None] * e[:, None, :]) / ln[:, None, None]
+        jx = np.concatenate([-dx[a_], dx[b_]], axis=2)  # (m, 3, 6): d(x_b - x_a) / d(uvh_a, uvh_b)
+        h = np.einsum("kdi,kde,kej->kij", jx, proj, jx) * np.abs(y[:m])[:, None, None]
+        rr = np.broadcast_to(cmap[:, :, None], h.shape).ravel()
+        cc = np.broadcast_to(cmap[:, None, :], h.shape).ravel()
+        keep = (rr >= 0) & (cc >= 0)
+        return sp.csc_matrix((h.ravel()[keep], (rr[keep], cc[keep])), shape=(zr.size, zr.size))
+
+    zr = z[prob.free_idx]
+    r, _, c, _ = fun(zr)
+    if not np.all((c > c_lo) & (c < c_hi)):
+        return None
+    cost = 0.5 * float(r @ r)
+    mu_min = (1e-4 * band) ** 2
+    # the first barrier weight: the cost per constraint side (100 times that: K = 1 free 0.70 -> 1.95 mm)
+    settings = IPSettings(max_iter=max_iter, mu0=max(mu_min, cost / (2 * c.size)), mu_min=mu_min, tol=1e-3,
+                          solver="cholmod")
+    res = interior_point(fun, zr, c_lo, c_hi, lower=prob.lower, upper=prob.upper, settings=settings,
+                         curvature=curvature)
+    uvh, tg = prob.split(prob.full(z, res.x))
+    x, _ = positions(surface, uvh)
+    info = {"iterations": res.iterations, "reason": res.reason, "offset_max_before": float(np.abs(z[2:3 * n:3]).max()),
+            "offset_max_after": float(np.abs(uvh[:, 2]).max())}
+    return x, uvh[:, :2].copy(), tg.copy(), info
+
+
 def _compact(targets: np.ndarray, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Drop empty classes and sort targets ascending, renumbering the assignment."""
     used = np.unique(assignment)
@@ -413,6 +483,7 @@ def rationalize(
     reassign: bool = True,
     schedule=None,
     restarts: int = 6,
+    tighten: bool = True,
 ) -> Rationalization:
     """Bring every strut of ``frame`` to one of K standard lengths, keeping the nodes near ``surface``.
 
@@ -457,6 +528,13 @@ def rationalize(
         above ``precision`` that still falls by more than 5% from feasible pass to feasible pass — run the
         schedule again from its result (re-clustering its lengths) up to this many times; the best pass is
         returned.
+    tighten : bool
+        ``solve``: when the best pass meets the tolerance and the envelope but leaves a node more than 1e-3
+        off the surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut
+        within ``tol - precision`` of its target and every node angle inside ``angles`` (a primal-dual interior
+        point; the assignment stays, the targets move unless held). Kept when it lowers the worst deviation;
+        ``report["tighten"]`` says what it did. The lengths then sit anywhere within the tolerance, not at the
+        targets exactly.
 
     Returns
     -------
@@ -520,9 +598,24 @@ def rationalize(
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, None, pins, stuck)
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
-        _, new, tg, assign, info, attempt = best
+        merit, new, tg, assign, info, attempt = best
+        tightened = {"ran": False}
+        if tighten and not merit[0] and merit[2] > _TIGHTEN_ABOVE:
+            held = np.full(tg.size, True) if fix_targets else np.isin(tg, pins)
+            out = _tighten(new, surface, tg, assign, boundary=boundary, held_targets=held, band=t - precision,
+                           angles=angles, max_iter=_TIGHTEN_ITER)
+            tightened = {"ran": out is not None, "deviation_max_before": float(merit[2])}
+            if out is not None:
+                cand = frame.with_nodes(out[0], out[1])
+                rep_c = _report(frame, cand, surface, out[2], assign, t, angles, {})[0]
+                better = (rep_c["struts_outside_tol"] == 0 and rep_c["envelope_ok"]
+                          and rep_c["deviation_max"] < merit[2])
+                tightened.update(out[3], deviation_max_after=rep_c["deviation_max"], adopted=bool(better))
+                total_iters += out[3]["iterations"]
+                if better:
+                    new, tg = cand, out[2]
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
-                 "iterations": total_iters, "passes": runs, "best_pass": attempt + 1,
+                 "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "immovable_struts": int(stuck.sum()),
                  "immovable_targets": cover_count(lens0[stuck], t),
                  "pinned_targets": [float(p) for p in pins]}

@@ -24,7 +24,7 @@ import scipy.sparse as sp
 
 from .metrics import node_struts
 
-__all__ = ["Terms", "positions", "closeness", "length", "angle", "angle_triples", "assemble"]
+__all__ = ["Terms", "positions", "closeness", "length", "angle", "angle_values", "angle_triples", "assemble"]
 
 
 def positions(surface, uvh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -116,21 +116,23 @@ def length(t: Terms, x: np.ndarray, dx: np.ndarray, targets: np.ndarray, assignm
     return r, rows, cols.ravel(), vals.ravel()
 
 
-def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Hinge on each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
+def _angles(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every node angle theta (a,) with the unit struts, their lengths and cosines it was computed from."""
     i, j, k = t.triples[:, 0], t.triples[:, 1], t.triples[:, 2]
     d1, d2 = x[j] - x[i], x[k] - x[i]
     l1 = np.maximum(np.linalg.norm(d1, axis=1), 1e-300)
     l2 = np.maximum(np.linalg.norm(d2, axis=1), 1e-300)
     u1, u2 = d1 / l1[:, None], d2 / l2[:, None]
     c = np.clip(np.einsum("ij,ij->i", u1, u2), -1.0, 1.0)
-    theta = np.arccos(c)
-    viol = theta - np.clip(theta, t.angle_lo, t.angle_hi)
-    r = t.w_angle * viol
-    act = np.flatnonzero(viol != 0.0)  # Jacobian rows only where the hinge is active (elsewhere they are zero)
-    i, j, k, c, u1, u2, l1, l2 = i[act], j[act], k[act], c[act], u1[act], u2[act], l1[act], l2[act]
+    return np.arccos(c), u1, u2, l1, l2, c
+
+
+def _angle_jacobian(t: Terms, dx: np.ndarray, act: np.ndarray, parts, weight: float) -> tuple[np.ndarray, ...]:
+    """Jacobian triplets of ``weight * theta`` for the angles ``act`` (rows numbered as the angles)."""
+    _, u1, u2, l1, l2, c = (p[act] for p in parts)
+    i, j, k = t.triples[act, 0], t.triples[act, 1], t.triples[act, 2]
     # d theta / d c = -1 / sin(theta), bounded away from the straight and folded angles
-    scale = -t.w_angle / np.maximum(np.sqrt(1.0 - c * c), 1e-3)
+    scale = -weight / np.maximum(np.sqrt(1.0 - c * c), 1e-3)
     g1 = (u2 - c[:, None] * u1) / l1[:, None] * scale[:, None]  # d r / d x_j
     g2 = (u1 - c[:, None] * u2) / l2[:, None] * scale[:, None]  # d r / d x_k
     gi = -(g1 + g2)
@@ -140,7 +142,22 @@ def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     rows = np.repeat(act, 9)
     cols = np.column_stack([_node_cols(i), _node_cols(j), _node_cols(k)])
     vals = np.column_stack([vi, vj, vk])
-    return r, rows, cols.ravel(), vals.ravel()
+    return rows, cols.ravel(), vals.ravel()
+
+
+def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Hinge on each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
+    parts = _angles(t, x)
+    theta = parts[0]
+    viol = theta - np.clip(theta, t.angle_lo, t.angle_hi)
+    act = np.flatnonzero(viol != 0.0)  # Jacobian rows only where the hinge is active (elsewhere they are zero)
+    return (t.w_angle * viol, *_angle_jacobian(t, dx, act, parts, t.w_angle))
+
+
+def angle_values(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every node angle (radians, (a,)) and its Jacobian: the envelope as constraints."""
+    parts = _angles(t, x)
+    return (parts[0], *_angle_jacobian(t, dx, np.arange(parts[0].size), parts, 1.0))
 
 
 def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarray | None = None
