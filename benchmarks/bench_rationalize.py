@@ -22,7 +22,7 @@ from hexframe.solve_terms import Terms, angle_triples
 def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None:
     t0 = time.perf_counter()
     rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="free", max_iter=max_iter,
-                         restarts=0)
+                         restarts=0, tighten=False)  # the LM passes' speed; see _tightening
     t = time.perf_counter() - t0
     rep = rat.report
     ref = (f"{rep['iterations']} LM iterations + {rep['polish_steps']} polish, converged={rep['converged']}, "
@@ -79,12 +79,28 @@ def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
                         f"{rep['deviation_max']:.3g} mm"), t <= 2.0)
 
 
+def _tightening(srf, frame) -> None:
+    """K = 2 slide on the thesis case, where exact lengths leave nodes off the surface: the whole run and what
+    the tightening (the tolerance spent on the surface) does."""
+    t0 = time.perf_counter()
+    rep = hf.rationalize(frame, srf, lengths=2, tol=0.1, boundary="slide").report
+    t = time.perf_counter() - t0
+    tg = rep["tighten"]
+    emit("rationalize", "thesis num=50, K=2 slide with the tightening: deviation max", rep["deviation_max"], "mm",
+         "", f"{tg.get('deviation_max_before', float('nan')):.3g} mm before it; max|L-t| "
+         f"{rep['max_length_error']:.3g} mm", None)
+    emit("rationalize", f"thesis num=50, K=2 slide with the tightening: time ({rep['passes']} passes, "
+         f"{tg.get('iterations', 0)} tightening iterations)", t, "s", "", reference_note(), None)
+
+
 def main() -> None:
     srf = hf.load_surface("thesis")
     frame = hf.tessellate(srf, layout="thesis", num=50)
     _thesis_k3(srf, frame, "end to end", True)
     _thesis_k3(srf, hf.relax(frame, srf, "equalize", "slide").frame,
                "from the slide relaxation (as hexframe run)", False)
+    if not quick():
+        _tightening(srf, frame)
     sweeps = 200 if quick() else 2000
     t0 = time.perf_counter()
     seed = hf.rationalize(frame, srf, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=sweeps)

@@ -86,6 +86,7 @@ def interior_point(
     settings: IPSettings | None = None,
     callback: Callable[[int, float], None] | None = None,
     curvature: Callable[[np.ndarray, np.ndarray], sp.spmatrix] | None = None,
+    values: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> LMResult:
     """Minimise 1/2 |r(x)|^2 subject to c_lo <= c(x) <= c_hi and lower <= x <= upper.
 
@@ -103,6 +104,9 @@ def interior_point(
         ``curvature(x, y) -> (n, n)`` sparse positive semidefinite, with a pattern inside that of J^T J + A^T A,
         added to the matrix: a model of the constraints' curvature for the multipliers ``y = z_lo - z_hi`` (m,)
         (a positive semidefinite one keeps the matrix definite)
+    values : callable, optional
+        ``values(x) -> (r, c)``, the same values as ``fun`` without Jacobians: the line search's trial points
+        use it (worth it where steps are often cut back), and ``fun`` runs once at the accepted point
 
     Returns
     -------
@@ -186,7 +190,10 @@ def interior_point(
         for _ in range(40):
             x_new = np.clip(x + alpha * dx, lo, hi)
             step = x_new - x
-            r_new, jac_new, c_new, a_new = fun(x_new)
+            if values is None:
+                r_new, jac_new, c_new, a_new = fun(x_new)
+            else:
+                r_new, c_new = values(x_new)
             sl_new, sh_new = _slacks(c_new, lo_idx, hi_idx, c_lo, c_hi)
             if np.all(sl_new > 0.0) and np.all(sh_new > 0.0):
                 phi_new = merit(r_new, sl_new, sh_new, mu)
@@ -197,6 +204,8 @@ def interior_point(
         if not accepted:
             reason, converged = "no decrease possible along the Newton step (working precision)", True
             break
+        if values is not None:
+            r_new, jac_new, c_new, a_new = fun(x_new)
         lam = max(lam / 3.0, 1e-12) if alpha == 1.0 else min(lam * 4.0, 1.0)
         # duals: the Newton step with its own fraction to the boundary, kept near mu / s
         dz_lo = mu / s_lo - z_lo - z_lo / s_lo * d_lo

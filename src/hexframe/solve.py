@@ -383,6 +383,14 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
                           prob.colmap)
         return r, jac, c, con
 
+    def values(zr):  # the same values without Jacobians: positions from first derivatives only
+        uvh_, tg_ = prob.split(prob.full(z, zr))
+        s, su, sv = surface.first_derivatives(uvh_[:, 0], uvh_[:, 1], clamp=True)
+        nrm = np.cross(su, sv)
+        x = s + uvh_[:, 2:3] * nrm / np.linalg.norm(nrm, axis=1)[:, None]
+        lens = np.linalg.norm(x[frame.struts[:, 1]] - x[frame.struts[:, 0]], axis=1)
+        return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0]])
+
     a_, b_ = frame.struts[:, 0], frame.struts[:, 1]
     cols = np.concatenate([3 * a_[:, None] + np.arange(3), 3 * b_[:, None] + np.arange(3)], axis=1)  # (m, 6)
     cmap = prob.colmap[cols]
@@ -413,7 +421,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     settings = IPSettings(max_iter=max_iter, mu0=max(mu_min, cost / (2 * c.size)), mu_min=mu_min, tol=1e-3,
                           solver="cholmod")
     res = interior_point(fun, zr, c_lo, c_hi, lower=prob.lower, upper=prob.upper, settings=settings,
-                         curvature=curvature)
+                         curvature=curvature, values=values)
     uvh, tg = prob.split(prob.full(z, res.x))
     x, _ = positions(surface, uvh)
     info = {"iterations": res.iterations, "reason": res.reason, "offset_max_before": float(np.abs(z[2:3 * n:3]).max()),

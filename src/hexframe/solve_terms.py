@@ -154,9 +154,12 @@ def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     return (t.w_angle * viol, *_angle_jacobian(t, dx, act, parts, t.w_angle))
 
 
-def angle_values(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Every node angle (radians, (a,)) and its Jacobian: the envelope as constraints."""
+def angle_values(t: Terms, x: np.ndarray, dx: np.ndarray | None) -> tuple[np.ndarray, ...]:
+    """Every node angle (radians, (a,)) and its Jacobian (the envelope as constraints); ``dx=None``: the angles
+    alone, as a 1-tuple."""
     parts = _angles(t, x)
+    if dx is None:
+        return (parts[0],)
     return (parts[0], *_angle_jacobian(t, dx, np.arange(parts[0].size), parts, 1.0))
 
 
