@@ -331,3 +331,18 @@ def test_auto_lengths_with_a_fixed_boundary_starts_where_the_immovable_struts_al
     tried = [e["lengths"] for e in s["lengths_search"]]
     assert need > 1 and tried[0] == need and min(tried) == need
     assert rc == 0 and s["ok"]  # measured: K = 6, 7, 8 miss, 9 succeeds
+
+
+def test_no_tighten_keeps_nodes_off_the_surface_and_the_default_spends_the_tolerance(tmp_path, capsys):
+    """The seed grid at num = 20, unrelaxed, one length with a sliding boundary: without the tightening nodes
+    stay up to ~20 mm off the surface; by default the tolerance brings them to within ~0.3 mm."""
+    argv = ["run", "--num", "20", "--relax", "none", "--lengths", "1", "--quiet"]
+    rc_plain, _, _ = _run(capsys, *argv, "--no-tighten", "--out", str(tmp_path / "plain"))
+    rc_default, _, _ = _run(capsys, *argv, "--out", str(tmp_path / "default"))
+    plain, default = _summary(tmp_path / "plain"), _summary(tmp_path / "default")
+    assert rc_plain == rc_default == 0
+    assert plain["settings"]["tighten"] is False and default["settings"]["tighten"] is True
+    for s in (plain, default):
+        assert s["rationalized"]["max_length_error"] <= 0.1 and s["rationalized"]["within_tolerance"] == 1.0
+    assert plain["rationalized"]["deviation_max"] > 10.0
+    assert default["rationalized"]["deviation_max"] < 1.0

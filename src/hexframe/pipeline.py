@@ -97,6 +97,10 @@ class Settings:
         Quality envelope for node angles.
     node_tol : float > 0, degrees
         Angular tolerance for node types.
+    tighten : bool
+        Let the rationalisation spend the tolerance on the surface where exact lengths would hold nodes off it
+        (:func:`hexframe.rationalize`'s ``tighten``); False keeps the lengths as close to the targets as the
+        solve brings them.
     """
 
     layout: str | None = None
@@ -111,6 +115,7 @@ class Settings:
     tol: float = 0.1
     angles: tuple[float, float] = (60.0, 165.0)
     node_tol: float = 0.5
+    tighten: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -136,6 +141,12 @@ def _choice(value: str, options: tuple[str, ...], name: str) -> str:
     if value not in options:
         raise SettingsError(f"{name}: unknown value {value!r}; choose one of {', '.join(options)}")
     return value
+
+
+def _flag(value, name: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise SettingsError(f"{name}: expected true or false, got {value!r}")
+    return bool(value)
 
 
 def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
@@ -192,6 +203,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
         tol=positive_number(s.tol, "tol"),
         angles=(lo, hi),
         node_tol=positive_number(s.node_tol, "node tolerance"),
+        tighten=_flag(s.tighten, "tighten"),
     )
 
 
@@ -476,7 +488,7 @@ def _rationalize(frame: Frame, surface: NurbsSurface, s: Settings, k: int, callb
     from .solve import rationalize
 
     return rationalize(frame, surface, lengths=k, tol=s.tol, boundary=s.boundary, method=s.method,
-                       cluster=s.cluster, angles=s.angles, callback=callback)
+                       cluster=s.cluster, angles=s.angles, callback=callback, tighten=s.tighten)
 
 
 # targets closer than this are one stock length: the cut list prints 4 decimals (mm), and at 1e-6 two targets

@@ -45,6 +45,10 @@ def parser() -> Parser:
                    help="length tolerance |L - target|, mm (default 0.1)")
     g.add_argument("--angles", type=angle, nargs=2, default=(60.0, 165.0), metavar=("MIN", "MAX"),
                    help="quality envelope for node angles, degrees (default 60 165)")
+    g.add_argument("--no-tighten", action="store_true",
+                   help="do not spend the length tolerance on bringing nodes onto the surface where exact lengths "
+                        "would hold them off it (lengths then stay as close to the targets as the solve brings "
+                        "them)")
     g.add_argument("--node-tol", type=positive_float, default=0.5, metavar="DEG",
                    help="angular tolerance for node types, degrees (default 0.5)")
     g = p.add_argument_group("output")
@@ -63,7 +67,8 @@ def main(argv: list[str]) -> int:
     out = Path(a.out) if a.out is not None else Path(f"{Path(a.surface).stem}-hexframe")
     settings = Settings(layout=a.layout, num=a.num, cells=None if a.cells is None else tuple(a.cells),
                         strut_length=a.strut_length, relax=a.relax, boundary=a.boundary, lengths=a.lengths,
-                        cluster=a.cluster, method=a.method, tol=a.tol, angles=tuple(a.angles), node_tol=a.node_tol)
+                        cluster=a.cluster, method=a.method, tol=a.tol, angles=tuple(a.angles), node_tol=a.node_tol,
+                        tighten=not a.no_tighten)
     progress = Progress(enabled=not a.quiet)
     return write_and_print(
         lambda: run(a.surface, settings, surface_name=a.surface_name, surface_index=a.surface_index,
