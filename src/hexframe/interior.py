@@ -12,8 +12,8 @@ step with their own fraction-to-boundary step length. The barrier parameter ``mu
 once per iteration, re-using the factorisation) when the Newton decrement says the barrier problem is solved.
 Every constraint is in the matrix at every iteration, so its sparsity pattern never changes and the
 factorisation's analysis is done once. Second derivatives are left out, of the residuals (sum r_i d2r_i) and
-of the constraints (sum z_i d2c_i), so convergence is linear where the residuals stay large or an active
-constraint is curved.
+of the constraints (sum z_i d2c_i), unless the caller passes a positive semidefinite model of the latter
+(``curvature``); so convergence is linear where the residuals stay large or an active constraint is curved.
 
 Box bounds are kept as in :func:`hexframe.optim.levenberg_marquardt`: a variable on its bound with the merit
 gradient pointing outward is held, and trial points are projected onto the box.
@@ -101,9 +101,9 @@ def interior_point(
     settings : IPSettings
     callback : callable, optional, ``callback(iteration, cost)`` after every accepted step
     curvature : callable, optional
-        ``curvature(x, y) -> (n, n)`` sparse positive semidefinite, with a pattern inside that of J^T J + A^T A,
-        added to the matrix: a model of the constraints' curvature for the multipliers ``y = z_lo - z_hi`` (m,)
-        (a positive semidefinite one keeps the matrix definite)
+        ``curvature(x, y) -> (n, n)`` sparse, positive semidefinite (so the matrix stays definite), with a
+        pattern inside that of J^T J + A^T A: added to the matrix as a model of the constraints' curvature for
+        the multipliers ``y = z_lo - z_hi`` (m,)
     values : callable, optional
         ``values(x) -> (r, c)``, the same values as ``fun`` without Jacobians: the line search's trial points
         use it (worth it where steps are often cut back), and ``fun`` runs once at the accepted point
