@@ -78,3 +78,20 @@ def test_a_curvature_model_speeds_up_a_curved_active_constraint():
                             curvature=lambda x, y: sp.identity(3, format="csc") * (2.0 * abs(y[0])))
     np.testing.assert_allclose(curved.x, point / 5.0, atol=1e-6)
     assert curved.iterations < plain.iterations
+
+
+def test_trial_values_without_jacobians_give_the_same_run():
+    point = np.array([3.0, 4.0, 0.0])
+    fun, lo, hi = _disk(point)
+    calls = []
+
+    def values(x):
+        calls.append(x)
+        r, _, c, _ = fun(x)
+        return r, c
+
+    plain = interior_point(fun, np.zeros(3), lo, hi)
+    lean = interior_point(fun, np.zeros(3), lo, hi, values=values)
+    assert calls  # the line search used it
+    np.testing.assert_array_equal(lean.x, plain.x)
+    assert lean.iterations == plain.iterations and lean.history == plain.history
