@@ -613,7 +613,9 @@ def rationalize(
             out = _tighten(new, surface, tg, assign, boundary=boundary, held_targets=held, band=t - precision,
                            angles=angles, max_iter=_TIGHTEN_ITER)
             tightened = {"ran": out is not None, "deviation_max_before": float(merit[2])}
-            if out is not None:
+            if out is None:
+                tightened["reason"] = "the best pass is not strictly inside the band and the envelope"
+            else:
                 cand = frame.with_nodes(out[0], out[1])
                 rep_c = _report(frame, cand, surface, out[2], assign, t, angles, {})[0]
                 better = (rep_c["struts_outside_tol"] == 0 and rep_c["envelope_ok"]
