@@ -504,7 +504,7 @@ def relax(
     margin: float = 0.5,
     warm_starts: tuple[float, ...] = (8.0,),
     linear_solver: str | None = None,
-    ftol: float = 1e-6,
+    ftol: float = 1e-4,
     xtol: float = 1e-10,
     callback: Callable[[int, float], None] | None = None,
 ) -> RelaxResult:
@@ -543,7 +543,9 @@ def relax(
         gradients (inexact, for large frames); by default LDL^T up to 5,000 unknowns, CG beyond (at 10^4 nodes
         CG's inexact iterations took 0.17 s, CHOLMOD's exact ones 0.30 s).
     ftol : float
-        ``equalize``: a phase stops when an iteration lowers the cost by less than this fraction.
+        ``equalize``: a feasibility or warm-start phase stops when an iteration lowers its cost by less than this
+        fraction (1e-6 before: thesis fixed / slide 111 / 250 iterations for 3.237 / 0.399 mm, now 99 / 217
+        for 3.233 / 0.402 mm; hex frames and the dome alike).
     xtol : float
         ``thesis``: stop when no (u, v) moves by more than this.
     callback : callable, optional
