@@ -34,7 +34,17 @@ from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt
 from .relax import held_parameters
-from .solve_terms import Terms, angle, angle_triples, angle_values, assemble, closeness, length, positions
+from .solve_terms import (
+    Terms,
+    angle,
+    angle_triples,
+    angle_values,
+    assemble,
+    closeness,
+    length,
+    length_curvature,
+    positions,
+)
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts"]
 
@@ -305,14 +315,21 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
     return z, steps
 
 
+def _foot_offsets(frame: Frame, surface) -> np.ndarray:
+    """(n, 3) the solver's node variables (u, v, h) for ``frame``: its foot parameters and each node's offset
+    along the normal there (0 on the surface)."""
+    uvh = np.column_stack([frame.uv, np.zeros(frame.n_nodes)])
+    x0, dx0 = positions(surface, uvh)
+    uvh[:, 2] = np.einsum("ij,ij->i", frame.nodes - x0, dx0[:, :, 2])
+    return uvh
+
+
 def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray,
            angles: tuple[float, float], margin: float, precision: float, max_iter: int, reassign: bool,
            schedule, callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
     """Run the continuation stages and the polish; returns x (n,3), uv (n,2), targets, assignment, figures."""
     n, k = frame.n_nodes, clus.k
-    uvh = np.column_stack([frame.uv, np.zeros(n)])
-    x0, dx0 = positions(surface, uvh)
-    uvh[:, 2] = np.einsum("ij,ij->i", frame.nodes - x0, dx0[:, :, 2])  # offset of an off-surface start
+    uvh = _foot_offsets(frame, surface)
     z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
     assignment = clus.assignment.copy()
     lo, hi = np.radians(angles[0] + margin), np.radians(angles[1] - margin)
@@ -365,9 +382,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194. Returns x (n, 3), uv (n, 2), targets and
     figures, or None when the result is not strictly inside those constraints (nothing to start from)."""
     n, k = frame.n_nodes, targets.size
-    uvh = np.column_stack([frame.uv, np.zeros(n)])
-    x0, dx0 = positions(surface, uvh)
-    uvh[:, 2] = np.einsum("ij,ij->i", frame.nodes - x0, dx0[:, :, 2])
+    uvh = _foot_offsets(frame, surface)
     z = np.concatenate([uvh.ravel(), np.asarray(targets, dtype=np.float64)])
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k)
@@ -375,41 +390,33 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0]))])
     c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1]))])
 
+    last = {}
+
+    def at(zr):  # node variables, targets and positions at zr (the curvature model re-uses fun's)
+        if "zr" not in last or not np.array_equal(last["zr"], zr):
+            uvh_, tg_ = prob.split(prob.full(z, zr))
+            last.update(zr=zr.copy(), uvh=uvh_, tg=tg_, xdx=positions(surface, uvh_))
+        return last["uvh"], last["tg"], last["xdx"]
+
     def fun(zr):
-        uvh_, tg_ = prob.split(prob.full(z, zr))
-        x, dx = positions(surface, uvh_)
+        uvh_, tg_, (x, dx) = at(zr)
         r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
         c, con = assemble([length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)], prob.free_idx.size,
                           prob.colmap)
         return r, jac, c, con
 
-    def values(zr):  # the same values without Jacobians: positions from first derivatives only
+    def values(zr):  # the same values without Jacobians
         uvh_, tg_ = prob.split(prob.full(z, zr))
-        s, su, sv = surface.first_derivatives(uvh_[:, 0], uvh_[:, 1], clamp=True)
-        nrm = np.cross(su, sv)
-        x = s + uvh_[:, 2:3] * nrm / np.linalg.norm(nrm, axis=1)[:, None]
-        lens = np.linalg.norm(x[frame.struts[:, 1]] - x[frame.struts[:, 0]], axis=1)
+        x, _ = positions(surface, uvh_, derivatives=False)
+        lens = metrics.lengths(x, frame.struts)
         return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0]])
 
-    a_, b_ = frame.struts[:, 0], frame.struts[:, 1]
-    cols = np.concatenate([3 * a_[:, None] + np.arange(3), 3 * b_[:, None] + np.arange(3)], axis=1)  # (m, 6)
-    cmap = prob.colmap[cols]
-
-    def curvature(zr, y):
-        """|y_s| d2L_s in (u, v, h), through the positions' first derivatives only (the Gauss-Newton part of
-        each strut length's Hessian, P / L with P the projection across the strut): positive semidefinite."""
-        uvh_, _ = prob.split(prob.full(z, zr))
-        x, dx = positions(surface, uvh_)
-        d = x[b_] - x[a_]
-        ln = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
-        e = d / ln[:, None]
-        proj = (np.eye(3)[None] - e[:, :, None] * e[:, None, :]) / ln[:, None, None]
-        jx = np.concatenate([-dx[a_], dx[b_]], axis=2)  # (m, 3, 6): d(x_b - x_a) / d(uvh_a, uvh_b)
-        h = np.einsum("kdi,kde,kej->kij", jx, proj, jx) * np.abs(y[:m])[:, None, None]
-        rr = np.broadcast_to(cmap[:, :, None], h.shape).ravel()
-        cc = np.broadcast_to(cmap[:, None, :], h.shape).ravel()
-        keep = (rr >= 0) & (cc >= 0)
-        return sp.csc_matrix((h.ravel()[keep], (rr[keep], cc[keep])), shape=(zr.size, zr.size))
+    def curvature(zr, y):  # |y_s| d2L_s, positive semidefinite (solve_terms.length_curvature)
+        _, _, (x, dx) = at(zr)
+        rows, cols, vals = length_curvature(terms, x, dx, np.abs(y[:m]))
+        rows, cols = prob.colmap[rows], prob.colmap[cols]
+        keep = (rows >= 0) & (cols >= 0)
+        return sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(zr.size, zr.size))
 
     zr = z[prob.free_idx]
     r, _, c, _ = fun(zr)

@@ -24,16 +24,18 @@ import scipy.sparse as sp
 
 from .metrics import node_struts
 
-__all__ = ["Terms", "positions", "closeness", "length", "angle", "angle_values", "angle_triples", "assemble"]
+__all__ = ["Terms", "positions", "closeness", "length", "length_curvature", "angle", "angle_values", "angle_triples",
+           "assemble"]
 
 
-def positions(surface, uvh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Node positions and their derivatives.
 
     Parameters
     ----------
     surface : NurbsSurface
     uvh : (n, 3) float, foot parameters and normal offset (surface units)
+    derivatives : bool, False for the positions alone (from the surface's first derivatives; dx is None)
 
     Returns
     -------
@@ -41,6 +43,10 @@ def positions(surface, uvh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     dx : (n, 3, 3) float, ``dx[:, :, 0] = dx/du``, ``[..., 1] = dx/dv``, ``[..., 2] = dx/dh = N``
     """
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
+    if not derivatives:
+        s, su, sv = surface.first_derivatives(u, v, clamp=True)
+        nn = np.cross(su, sv)
+        return s + h[:, None] * nn / np.linalg.norm(nn, axis=1)[:, None], None
     s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
     nn = np.cross(su, sv)
     ln = np.linalg.norm(nn, axis=1)[:, None]
@@ -143,6 +149,24 @@ def _angle_jacobian(t: Terms, dx: np.ndarray, act: np.ndarray, parts, weight: fl
     cols = np.column_stack([_node_cols(i), _node_cols(j), _node_cols(k)])
     vals = np.column_stack([vi, vj, vk])
     return rows, cols.ravel(), vals.ravel()
+
+
+def length_curvature(t: Terms, x: np.ndarray, dx: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A positive semidefinite model of ``sum_s weight_s d2 L_s`` (weight >= 0, (m,)) over the full vector:
+    each strut length's Hessian through the positions' first derivatives only, ``J^T (I - e e^T) / L J`` (the
+    Gauss-Newton part; the positions' own curvature left out). Triplets ``rows, cols, vals`` of a symmetric
+    matrix, a (6, 6) block per strut."""
+    a, b = t.struts[:, 0], t.struts[:, 1]
+    d = x[b] - x[a]
+    ln = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+    e = d / ln[:, None]
+    proj = (np.eye(3)[None] - e[:, :, None] * e[:, None, :]) / ln[:, None, None]
+    jx = np.concatenate([-dx[a], dx[b]], axis=2)  # (m, 3, 6): d(x_b - x_a) / d(uvh_a, uvh_b)
+    h = np.einsum("kdi,kde,kej->kij", jx, proj, jx) * weight[:, None, None]
+    cols = np.concatenate([_node_cols(a), _node_cols(b)], axis=1)  # (m, 6)
+    rows6 = np.broadcast_to(cols[:, :, None], h.shape)
+    cols6 = np.broadcast_to(cols[:, None, :], h.shape)
+    return rows6.ravel(), cols6.ravel(), h.ravel()
 
 
 def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
