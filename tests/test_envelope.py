@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from hexframe import envelope as env
 
@@ -51,3 +52,23 @@ def test_signed_angle_gradients_match_finite_differences():
             e[tri[:, slot], d] = h
             fd = (env.signed_angle_terms(x + e, tri, axis)[0] - env.signed_angle_terms(x - e, tri, axis)[0]) / (2 * h)
             np.testing.assert_allclose(grad[:, slot, d], fd, atol=1e-6)
+
+
+def test_jacobian_pattern_equals_the_general_assembly():
+    """The fixed-pattern assembly gives the same matrix as ``assemble`` over every row, with held parameters
+    (column -1) left out and an extra column shared by every row."""
+    rng = np.random.default_rng(3)
+    n, k = 12, 20
+    nodes = np.stack([rng.choice(n, 3, replace=False) for _ in range(k)])
+    column = np.arange(2 * n).reshape(n, 2)
+    column[rng.random((n, 2)) < 0.3] = -1
+    keep = column >= 0
+    column[keep] = np.arange(int(keep.sum()))
+    n_cols = int(keep.sum()) + 1
+    grad = rng.normal(size=(k, 3, 2))
+    extra = rng.normal(size=k)
+    fast = env.JacobianPattern(nodes, column, n_cols, extra_col=n_cols - 1)(grad, extra)
+    slow = env.assemble(np.arange(k), nodes, grad, column, k, n_cols)
+    slow = slow + sp.csr_matrix((extra, (np.arange(k), np.full(k, n_cols - 1))), shape=(k, n_cols))
+    np.testing.assert_array_equal(fast.toarray(), slow.toarray())
+    assert fast.has_sorted_indices
