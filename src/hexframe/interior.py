@@ -43,7 +43,8 @@ class IPSettings:
     """Barrier schedule and stopping rules of :func:`interior_point` (``mu`` in the cost's units).
 
     max_iter : iterations at most
-    mu0, mu_min : first and last barrier parameter
+    mu0, mu_min : first barrier parameter (at most: the cost per slack at the start when that is lower, but
+        not below mu_min) and last
     kappa : ``mu <- kappa mu`` once the barrier problem is solved (Newton decrement below ``inner_tol``)
     inner_tol : a barrier problem counts as solved when the full Newton step's model decrease (twice it: the
         Newton decrement squared) is below ``inner_tol`` times (cost + mu * number of slacks)
@@ -126,13 +127,15 @@ def interior_point(
     s_lo, s_hi = _slacks(c, lo_idx, hi_idx, c_lo, c_hi)
     if np.any(s_lo <= 0.0) or np.any(s_hi <= 0.0):
         raise ValueError("interior_point: the start is not strictly inside the constraints")
-    mu = cfg.mu0
+    cost = 0.5 * float(r @ r)
+    # the first barrier weight: mu0, or the cost per slack if lower (an already solved problem, zero cost, is
+    # then left where it is instead of being pushed off by the barrier)
+    mu = max(cfg.mu_min, min(cfg.mu0, cost / max(n_slack, 1)))
     z_lo, z_hi = mu / s_lo, mu / s_hi
 
     def merit(r, s_lo, s_hi, mu):
         return 0.5 * float(r @ r) - mu * (float(np.sum(np.log(s_lo))) + float(np.sum(np.log(s_hi))))
 
-    cost = 0.5 * float(r @ r)
     phi = merit(r, s_lo, s_hi, mu)
     history = [cost]
     lam = cfg.lam0

@@ -421,13 +421,10 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
                                                        solver=solver, cg_rtol=_CG_RTOL)), label, weight)
 
     def run_interior() -> LMResult:
-        # the first barrier weight: _MU0 scale^2, or the cost per slack if lower (an already even frame, such as
-        # a regular grid on a plane, is then left where it is instead of being pushed off by the barrier)
-        r_len, _ = prob._lengths(x, prob._measure(x))
-        per_slack = 0.5 * float(r_len @ r_len) / (2 * prob.tri_angle.shape[0] + prob.tri_turn.shape[0])
-        mu_min = _MU_MIN * prob.scale**2
-        settings = IPSettings(max_iter=max(limit - total, 1), mu0=max(mu_min, min(_MU0 * prob.scale**2, per_slack)),
-                              mu_min=mu_min, tol=_IP_TOL, solver=direct)
+        # mu0 is capped by the cost per slack inside interior_point: an already even frame (a regular grid on a
+        # plane) is left where it is
+        settings = IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2,
+                              mu_min=_MU_MIN * prob.scale**2, tol=_IP_TOL, solver=direct)
         res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
                              settings=settings, callback=progress(total))
         record(res, "equalize", None)

@@ -419,14 +419,12 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         return sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(zr.size, zr.size))
 
     zr = z[prob.free_idx]
-    r, _, c, _ = fun(zr)
+    c = values(zr)[1]
     if not np.all((c > c_lo) & (c < c_hi)):
         return None
-    cost = 0.5 * float(r @ r)
-    mu_min = (1e-4 * band) ** 2
-    # the first barrier weight: the cost per constraint side (100 times that: K = 1 free 0.70 -> 1.95 mm)
-    settings = IPSettings(max_iter=max_iter, mu0=max(mu_min, cost / (2 * c.size)), mu_min=mu_min, tol=1e-3,
-                          solver="cholmod")
+    # the first barrier weight: the cost per constraint side (mu0 unbounded, so interior_point's cap sets it;
+    # 100 times that: K = 1 free 0.70 -> 1.95 mm)
+    settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * band) ** 2, tol=1e-3, solver="cholmod")
     res = interior_point(fun, zr, c_lo, c_hi, lower=prob.lower, upper=prob.upper, settings=settings,
                          curvature=curvature, values=values)
     uvh, tg = prob.split(prob.full(z, res.x))
