@@ -69,10 +69,13 @@ def test_refactor_reuses_the_analysis_for_the_same_pattern(kind):
     a, b = spd(1), spd(2)
     rhs = rng.normal(size=120)
     first = kind(a)
-    assert first.refactor(2.0 * a) is first  # same pattern: updated in place
+    scaled = a.copy()
+    scaled.data *= rng.uniform(0.5, 1.5, scaled.nnz)
+    same = (scaled + scaled.T + 3.0 * sp.identity(120)).tocsc()  # a's pattern, other values (not a multiple)
+    assert first.refactor(same) is first  # same pattern: updated in place
     other = first.refactor(b)  # another pattern: a new analysis
     assert other is not first
-    np.testing.assert_allclose(2.0 * a @ first.solve(rhs), rhs, atol=1e-12)
+    np.testing.assert_allclose(same @ first.solve(rhs), rhs, atol=1e-12)
     np.testing.assert_allclose(b @ other.solve(np.column_stack([rhs, 2 * rhs])), np.column_stack([rhs, 2 * rhs]),
                                atol=1e-12)
 
@@ -105,3 +108,31 @@ def test_shifted_matrix_adds_the_diagonal_even_where_none_is_stored(upper):
         want = a.toarray() + np.diag(shift)
         got = shifted.with_shift(shift).toarray()
         np.testing.assert_array_equal(got, np.triu(want) if upper else want)
+
+
+def test_gram_matrix_matches_the_sparse_products():
+    from hexframe.optim import GramMatrix
+
+    rng = np.random.default_rng(4)
+    j = sp.random(50, 40, 0.08, random_state=5, format="csr")
+    a = sp.random(70, 40, 0.12, random_state=6, format="csr")
+    keep = np.arange(40) != 7  # column 7 empty in both: its diagonal entry is stored all the same
+    j, a = (j @ sp.diags(keep * 1.0)).tocsr(), (a @ sp.diags(keep * 1.0)).tocsr()
+    j.eliminate_zeros()
+    a.eliminate_zeros()
+    gram = GramMatrix([j, a])
+    for w in (rng.uniform(0.0, 3.0, 70), np.zeros(70)):
+        blocks = GramMatrix.canonical([j, a])
+        assert gram.matches(blocks)
+        got = gram.matrix(gram.values(blocks, [None, w])).toarray()
+        want = (j.T @ j + a.T @ sp.diags(w) @ a).toarray()
+        np.testing.assert_allclose(got, np.triu(want), atol=1e-13)
+    assert gram.matrix(np.zeros(gram.rows.size)).diagonal().size == 40
+    assert gram.diagonal_positions.size == 40 and np.all(gram.rows[gram.diagonal_positions] == np.arange(40))
+    row, col = np.argwhere(a.toarray() == 0.0)[0]
+    wider = (a + sp.csr_matrix(([1.0], ([row], [col])), shape=a.shape)).tocsr()  # one entry more
+    assert not gram.matches(GramMatrix.canonical([j, wider]))
+    pos, vals = gram.positions((a.T @ a).tocsc())  # inside the pattern
+    assert pos.size == vals.size
+    with pytest.raises(ValueError, match="outside the pattern"):
+        gram.positions(sp.csc_matrix(np.ones((40, 40))))

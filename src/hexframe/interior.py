@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .optim import LMResult, ReusedFactorization, ShiftedMatrix
+from .optim import GramMatrix, LMResult, ReusedFactorization
 
 __all__ = ["IPSettings", "interior_point"]
 
@@ -74,6 +74,22 @@ def _slacks(c: np.ndarray, lo_idx: np.ndarray, hi_idx: np.ndarray, c_lo: np.ndar
             ) -> tuple[np.ndarray, np.ndarray]:
     """Distances to the finite lower bounds (c - c_lo at lo_idx) and upper bounds (c_hi - c at hi_idx)."""
     return c[lo_idx] - c_lo[lo_idx], c_hi[hi_idx] - c[hi_idx]
+
+
+def _held_out(gram: GramMatrix, normal: np.ndarray, shift: np.ndarray, held: np.ndarray, upper: bool
+              ) -> sp.csc_matrix:
+    """The Newton matrix: ``normal`` (Gram entries) plus diag(shift) and a tiny regularisation, with the rows
+    and columns of the held variables replaced by the identity's (so their step is 0 and the pattern, hence
+    the factorisation's analysis, stays the same); its upper triangle, or the full matrix if not ``upper``."""
+    data = normal.copy()
+    diag = gram.diagonal_positions
+    free = ~held
+    data[diag] += shift + 1e-15 * (1.0 + normal[diag][free].max(initial=0.0))
+    if held.any():
+        data[held[gram.rows] | held[gram.cols]] = 0.0
+        data[diag[held]] = 1.0
+    mat = gram.matrix(data)
+    return mat if upper else (mat + sp.triu(mat, 1).T).tocsc()
 
 
 def interior_point(
@@ -140,6 +156,7 @@ def interior_point(
     history = [cost]
     lam = cfg.lam0
     factor = ReusedFactorization(cfg.solver)
+    gram = None
     reason, converged, it = "iteration limit", False, 0
     m = c.size
     for it in range(1, cfg.max_iter + 1):
@@ -147,31 +164,29 @@ def interior_point(
         sigma[lo_idx] += z_lo / s_lo
         sigma[hi_idx] += z_hi / s_hi
         g_res = jac.T @ r
-        d_res = np.asarray(jac.multiply(jac).sum(axis=0)).ravel()  # damping: J^T J's diagonal (Sigma's would
-        d_res = np.maximum(d_res, 1e-12 * max(d_res.max(initial=0.0), 1.0))  # stall the tangential steps)
-        stacked = sp.vstack([jac, sp.diags(np.sqrt(sigma)) @ a], format="csr")
-        normal = stacked.T @ stacked
+        blocks = GramMatrix.canonical([jac, a])
+        if gram is None or not gram.matches(blocks):
+            gram = GramMatrix(blocks)
+        normal = gram.values(blocks, [None, sigma])
         if curvature is not None:
             y = np.zeros(m)
             y[lo_idx] += z_lo
             y[hi_idx] -= z_hi
-            normal = normal + curvature(x, y)
-        normal = normal.tocsc()
-        solved = None
+            pos, vals = gram.positions(curvature(x, y))
+            normal += np.bincount(pos, vals, minlength=normal.size)
+        d_res = np.bincount(blocks[0].indices, blocks[0].data ** 2, minlength=n)  # damping: J^T J's diagonal
+        d_res = np.maximum(d_res, 1e-12 * max(d_res.max(initial=0.0), 1.0))  # (Sigma's would stall the
+        solved = None  # tangential steps)
         for attempt in range(2):  # the Newton step; a solved barrier problem lowers mu once and re-solves
             w = np.zeros(m)
             w[lo_idx] += mu / s_lo
             w[hi_idx] -= mu / s_hi
             grad = g_res - a.T @ w
             held = ((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0))
-            free = np.flatnonzero(~held)
-            if solved is None or not np.array_equal(free, solved[0]):  # same matrix unless the held set moved
-                sub = normal if free.size == n else normal[free][:, free].tocsc()
-                shifted = ShiftedMatrix(sub, upper=factor.upper)
-                shift = lam * d_res[free] + 1e-15 * (1.0 + shifted.diagonal().max(initial=0.0))
-                solved = (free, factor(shifted.with_shift(shift)))
-            dx = np.zeros(n)
-            dx[free] = solved[1].solve(-grad[free])
+            if solved is None or not np.array_equal(held, solved[0]):  # same matrix unless the held set moved
+                solved = (held, factor(_held_out(gram, normal, lam * d_res, held, factor.upper)))
+            rhs = np.where(held, 0.0, -grad)
+            dx = solved[1].solve(rhs)
             predicted = -float(grad @ dx)  # twice the model decrease (the Newton decrement squared)
             solved_barrier = predicted <= cfg.inner_tol * (cost + mu * n_slack)
             if attempt or not solved_barrier or mu <= cfg.mu_min:
@@ -226,7 +241,7 @@ def interior_point(
         cost = 0.5 * float(r @ r)
         history.append(cost)
         log.debug("IP %d: cost %.6g, mu %.2e, step %.3g, dual step %.3g, damping %.1e, %d held", it, cost, mu,
-                  alpha, alpha_z, lam, n - free.size)
+                  alpha, alpha_z, lam, int(held.sum()))
         if callback is not None:
             callback(it, cost)
         if mu <= cfg.mu_min and decrease <= cfg.ftol * max(abs(phi + decrease), 1e-300):

@@ -22,7 +22,7 @@ from cvxopt import cholmod
 from scipy.sparse.linalg import cg, splu
 
 __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_marquardt", "check_jacobian",
-           "stack_blocks", "DIRECT_SOLVERS", "ReusedFactorization", "ShiftedMatrix"]
+           "stack_blocks", "DIRECT_SOLVERS", "GramMatrix", "ReusedFactorization", "ShiftedMatrix"]
 
 DIRECT_SOLVERS = ("auto", "ldl", "cholmod", "lu")
 CHOLMOD_FROM = 10_000  # unknowns: "auto" uses CHOLMOD from here on, qdldl's LDL^T below (see factorize)
@@ -154,26 +154,29 @@ class Cholesky:
     def __init__(self, a: sp.spmatrix, upper: bool = False):
         u = a if upper else _upper(a)
         self._pattern = (u.indptr.copy(), u.indices.copy())
-        a = self._matrix(u)
-        self._factor = cholmod.symbolic(a, uplo="L")
-        cholmod.numeric(a, self._factor)
+        self._matrix, self._order = self._lower(u)
+        self._factor = cholmod.symbolic(self._matrix, uplo="L")
+        cholmod.numeric(self._matrix, self._factor)
 
     @staticmethod
-    def _matrix(u: sp.csc_matrix):
-        """The lower triangle as a cvxopt matrix: cvxopt sorts each column's triplets in time quadratic in the
-        column's length, so a dense last column (a shared variable, such as the relaxation's common length)
-        took 0.33 s per conversion at 2e4 unknowns as the upper triangle, 0.01 s as the lower one (a dense last
-        row)."""
-        low = u.T.tocsc()
+    def _lower(u: sp.csc_matrix):
+        """The lower triangle as a cvxopt matrix, and the order (nnz,) of ``u.data`` in its values: a
+        refactorisation with the same pattern only re-orders the values (0.2 ms against 14 ms for building
+        the matrix anew at 1e5 entries: cvxopt sorts the triplets, in time quadratic in a column's length)."""
+        low = sp.csc_matrix((np.arange(u.nnz), u.indices, u.indptr), shape=u.shape).T.tocsc()
+        low.sort_indices()
+        order = low.data.astype(np.int64)
         col = np.repeat(np.arange(low.shape[1], dtype=np.int64), np.diff(low.indptr))
-        return cvxopt.spmatrix(cvxopt.matrix(np.ascontiguousarray(low.data, dtype=np.float64)),
-                               cvxopt.matrix(low.indices.astype(np.int64)), cvxopt.matrix(col), low.shape)
+        values = cvxopt.matrix(np.ascontiguousarray(u.data[order], dtype=np.float64))
+        return cvxopt.spmatrix(values, cvxopt.matrix(low.indices.astype(np.int64)), cvxopt.matrix(col),
+                               low.shape), order
 
     def refactor(self, a: sp.spmatrix, upper: bool = False) -> Cholesky:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
         if _same_pattern(u, self._pattern):
-            cholmod.numeric(self._matrix(u), self._factor)
+            self._matrix.V = cvxopt.matrix(np.ascontiguousarray(u.data[self._order], dtype=np.float64))
+            cholmod.numeric(self._matrix, self._factor)
             return self
         return Cholesky(u, upper=True)
 
@@ -201,6 +204,91 @@ def factorize(a: sp.spmatrix, solver: str = "auto"):
     if solver == "lu":
         return splu(sp.csc_matrix(a), permc_spec="COLAMD")
     return LDL(a) if solver == "ldl" else Cholesky(a)
+
+
+class GramMatrix:
+    """The upper triangle of ``sum_b M_b^T diag(w_b) M_b`` (CSC, every diagonal entry stored) for sparse blocks
+    M_b (k_b, n) whose patterns stay fixed, assembled with no sparse product: the pairs of entries that share a
+    row, and where their product lands, are found once; each assembly is one product per pair and a bincount.
+    The interior point's matrix (J^T J + A^T Sigma A) on the thesis case (1.5e5 pairs): 2.8-3.2 ms against
+    4.9-5.7 ms with scipy's products, triangle extraction and diagonal shift; at 1e5 nodes (1.5e7 pairs) on par
+    (0.27-0.38 s), built in 2 s. Memory: three index arrays of the pair count (int32 above 2**22 pairs: 180 MB
+    at 1e5 nodes, 350 MB with the pattern and the build's temporaries)."""
+
+    def __init__(self, blocks: list[sp.spmatrix]):
+        blocks = self.canonical(blocks)
+        self.n = n = blocks[0].shape[1]
+        self._patterns = [(b.indptr.copy(), b.indices.copy()) for b in blocks]
+        self._rows = [np.repeat(np.arange(b.shape[0]), np.diff(b.indptr)) for b in blocks]
+        # the pattern: every diagonal entry and the upper triangle of |M|^T |M| (scipy, in C: lean on memory)
+        ones = sp.vstack([sp.csr_matrix((np.ones(b.nnz), b.indices, b.indptr), shape=b.shape) for b in blocks])
+        upper = _upper((ones.T @ ones + sp.identity(n, format="csc")).tocsc())
+        self.rows, self.indptr = upper.indices.astype(np.int64), upper.indptr.astype(np.int64)
+        self.cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr))
+        self._keys = self.cols * n + self.rows  # ascending: CSC order with sorted rows
+        self.diagonal_positions = np.searchsorted(self._keys, np.arange(n, dtype=np.int64) * (n + 1))
+        # the pairs, one run of equally long rows at a time (bounded temporaries)
+        sizes = [b.nnz for b in blocks]
+        pairs = sum(int(np.sum(np.diff(b.indptr) * (np.diff(b.indptr) + 1) // 2)) for b in blocks)
+        index = np.intp if pairs <= 2**22 else np.int32  # intp gathers 1.5x faster; int32 halves the memory
+        cols = np.concatenate([b.indices for b in blocks]).astype(np.int64)
+        self._e1, self._e2, self._target = (np.empty(pairs, dtype=index) for _ in range(3))
+        at = 0
+        for b, offset in zip(blocks, np.concatenate([[0], np.cumsum(sizes)[:-1]]), strict=True):
+            length = np.diff(b.indptr)
+            for size in np.unique(length[length > 0]):
+                i, j = np.triu_indices(int(size))
+                rows = b.indptr[:-1][length == size] + offset
+                batch = max(1, 2**20 // i.size)
+                for k in range(0, rows.size, batch):
+                    starts = rows[k: k + batch]
+                    e1, e2 = (starts[:, None] + i).ravel(), (starts[:, None] + j).ravel()
+                    c1, c2 = np.minimum(cols[e1], cols[e2]), np.maximum(cols[e1], cols[e2])
+                    end = at + e1.size
+                    self._e1[at:end], self._e2[at:end] = e1, e2
+                    self._target[at:end] = np.searchsorted(self._keys, c2 * n + c1)
+                    at = end
+
+    @staticmethod
+    def canonical(blocks: list[sp.spmatrix]) -> list[sp.csr_matrix]:
+        """The blocks as CSR with sorted indices and no duplicates (copies only where needed), the form
+        :meth:`matches` and :meth:`values` read."""
+        out = []
+        for b in blocks:
+            b = sp.csr_matrix(b)
+            if not b.has_canonical_format:
+                b = b.copy()
+                b.sum_duplicates()
+            out.append(b)
+        return out
+
+    def matches(self, blocks: list[sp.spmatrix]) -> bool:
+        """Whether ``blocks`` have the patterns this was built for (so that :meth:`__call__` applies)."""
+        return len(blocks) == len(self._patterns) and all(
+            sp.isspmatrix_csr(b) and b.has_canonical_format and np.array_equal(b.indptr, p[0])
+            and np.array_equal(b.indices, p[1]) for b, p in zip(blocks, self._patterns, strict=True))
+
+    def values(self, blocks: list[sp.spmatrix], weights: list[np.ndarray | None]) -> np.ndarray:
+        """The stored entries (nnz,) of the upper triangle for these blocks (canonical, same patterns: see
+        :meth:`matches`) and row weights w_b (k_b,) >= 0 (None: ones)."""
+        scaled = [b.data if w is None else b.data * np.sqrt(w)[rows]
+                  for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
+        data = np.concatenate(scaled)
+        return np.bincount(self._target, data[self._e1] * data[self._e2], minlength=self._keys.size)
+
+    def positions(self, m: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
+        """Where the upper-triangle entries of the symmetric ``m`` (n, n) land among the stored entries, and
+        their values; ValueError if one lies outside the pattern."""
+        u = _upper(m)
+        keys = np.repeat(np.arange(self.n, dtype=np.int64), np.diff(u.indptr)) * self.n + u.indices
+        pos = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
+        if np.any(self._keys[pos] != keys):
+            raise ValueError("GramMatrix: an entry of the added matrix lies outside the pattern")
+        return pos, u.data
+
+    def matrix(self, data: np.ndarray) -> sp.csc_matrix:
+        """The upper triangle (n, n) with these stored entries."""
+        return sp.csc_matrix((data, self.rows, self.indptr), shape=(self.n, self.n))
 
 
 class ShiftedMatrix:
