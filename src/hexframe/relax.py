@@ -433,7 +433,10 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     # 1. feasibility: pull every angle and corner inside the envelope (nothing else), unless already there
     feasible = prob.strictly_inside(x)
     if not feasible:
-        run(prob.feasibility, 0.0, "feasibility", None)
+        # done once every hinge is within half the margin: each angle then lies margin / 2 inside the envelope
+        # and each corner turn above sin(margin) - margin / 2 > 0 (polishing the hinges to round-off took the
+        # last 5-8 of the thesis case's 17-20 feasibility iterations)
+        run(prob.feasibility, 0.5 * (0.5 * prob.scale * prob.margin) ** 2, "feasibility", None)
         feasible = prob.strictly_inside(x)
     if not feasible:
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
