@@ -72,3 +72,16 @@ def test_jacobian_pattern_equals_the_general_assembly():
     slow = slow + sp.csr_matrix((extra, (np.arange(k), np.full(k, n_cols - 1))), shape=(k, n_cols))
     np.testing.assert_array_equal(fast.toarray(), slow.toarray())
     assert fast.has_sorted_indices
+
+
+def test_turn_windings_tell_a_folded_cell_from_a_simple_one():
+    """Six left turns do not make a simple cell: a hexagon wound twice round (a folded cell, as a free
+    boundary's relaxation once produced) has every corner-turn sine > 0 and winding 2."""
+    simple = np.radians(np.arange(6) * 60.0)
+    folded = np.radians(np.array([0.0, 125.0, 240.0, 365.0, 480.0, 605.0]))  # 720 degrees in six left turns
+    uv = np.concatenate([np.column_stack([np.cos(a), np.sin(a)]) for a in (simple, folded)])
+    cells = np.array([np.arange(6), np.arange(6, 12)])
+    corners = env.corner_triplets(cells)
+    sines, _ = env.turn_terms(uv, corners, gradients=False)
+    assert np.all(sines > 0.0)
+    np.testing.assert_allclose(env.turn_windings(uv, corners), [1.0, 2.0], atol=1e-12)

@@ -257,7 +257,7 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("slide", 1.0, 80), ("free", 0.1, 15)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     """Issue 3's bar for slide (std <= 1 mm, <= 80 variations) and, with a free boundary, close to one length
-    (measured 0.402 mm / 39 and 1.7e-8 mm / 1; docs/relax.md). The free bound leaves room for round-off: the
+    (measured 0.4015 mm / 37 and 1e-8 mm / 1; docs/relax.md). The free bound leaves room for round-off: the
     path is sensitive to it (the barrier phases before the interior point gave 0.003 mm / 1, and a different
     LDL^T ordering there 0.038 mm / 7)."""
     after = thesis_results[boundary].report["after"]
@@ -265,13 +265,13 @@ def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
 
 
 def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
-    """Fixed boundary: 3.233 mm / 150 variations measured (docs/relax.md); the variations bar (<= 200) is met.
+    """Fixed boundary: 3.235 mm / 155 variations measured (docs/relax.md); the variations bar (<= 200) is met.
     Other margins, schedules and a different LDL^T ordering gave up to 3.73 mm, hence the 3.8 mm bound."""
     after = thesis_results["fixed"].report["after"]
     assert after["std"] <= 3.8 and after["variations"] <= 200
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.233 mm (<= 3.0 asked); docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.235 mm (<= 3.0 asked); docs/relax.md")
 def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0
 

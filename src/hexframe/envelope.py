@@ -195,6 +195,18 @@ def turn_terms(uv: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     return s, grad
 
 
+def turn_windings(uv: np.ndarray, triplets: np.ndarray) -> np.ndarray:
+    """How many times each cell winds round in the parameter plane: the sum of its corners' signed turn angles
+    over 2 pi, (c,) float (1 for a simple counter-clockwise cell). ``triplets`` (6 c, 3) from
+    :func:`corner_triplets`. Every corner turn sine > 0 (:func:`turn_terms`) does not exclude a cell wound
+    twice (six left turns summing to 720 degrees, a folded cell); this does.
+    """
+    e1 = uv[triplets[:, 1]] - uv[triplets[:, 0]]
+    e2 = uv[triplets[:, 2]] - uv[triplets[:, 1]]
+    turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], np.einsum("ij,ij->i", e1, e2))
+    return turn.reshape(-1, 6).sum(axis=1) / (2.0 * np.pi)
+
+
 def chain_to_uv(grad: np.ndarray, nodes: np.ndarray, su: np.ndarray, sv: np.ndarray) -> np.ndarray:
     """Turn gradients with respect to positions (k, t, 3) into gradients with respect to (u, v) (k, t, 2).
 

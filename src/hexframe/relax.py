@@ -45,6 +45,7 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
+_FEASIBILITY_FTOL = 1e-6  # the feasibility phase's stall test (ftol 1e-3 stopped it short on hex 30 x 15 free)
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 # barrier parameter of the interior-point phase, first and last, times the squared mean strut length (so
 # 1.0 and 1e-8 mm^2 on the thesis case)
@@ -323,14 +324,17 @@ class _Problem:
         }
 
     def strictly_inside(self, x: np.ndarray) -> bool:
-        """Every node angle strictly inside (lo, hi) and every cell corner convex. Values only: the bisection of
+        """Every node angle strictly inside (lo, hi), every cell corner convex and every cell wound once round
+        (the interior point keeps that: a winding can only change through a corner turn of 0 or 180 degrees,
+        where the turn's sine, a constraint, is 0). Values only: the bisection of
         :func:`_furthest_inside` calls this 30 times, and at 1e5 nodes a call took 0.27 s with the gradients,
         0.15 s without (the same values, so the same results)."""
         uv = self.uv(x)
         s = self.surface.evaluate(uv[:, 0], uv[:, 1], clamp=True)
         theta, _ = env.angle_terms(s, self.tri_angle, gradients=False)
         turn, _ = env.turn_terms(uv, self.tri_turn, gradients=False)
-        return bool(np.all(theta > self.lo) and np.all(theta < self.hi) and np.all(turn > 0.0))
+        simple = np.abs(env.turn_windings(uv, self.tri_turn) - 1.0) < 0.5  # convex corners, yet folded: wound twice
+        return bool(np.all(theta > self.lo) and np.all(theta < self.hi) and np.all(turn > 0.0) and np.all(simple))
 
 
 def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | None, margin: float) -> _Problem:
@@ -414,10 +418,12 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     def progress(offset: int):
         return None if callback is None else (lambda i, cost: callback(offset + i, cost))
 
-    def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None) -> None:
+    def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None,
+            phase_ftol: float = ftol) -> None:
         budget = limit - total if cap is None else min(limit - total, cap)
         record(levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress(total),
-                                   settings=LMSettings(max_iter=max(budget, 1), ftol=ftol, cost_target=cost_target,
+                                   settings=LMSettings(max_iter=max(budget, 1), ftol=phase_ftol,
+                                                       cost_target=cost_target,
                                                        solver=solver, cg_rtol=_CG_RTOL)), label, weight)
 
     def run_interior() -> LMResult:
@@ -436,7 +442,8 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # done once every hinge is within half the margin: each angle then lies margin / 2 inside the envelope
         # and each corner turn above sin(margin) - margin / 2 > 0 (polishing the hinges to round-off took the
         # last 5-8 of the thesis case's 17-20 feasibility iterations)
-        run(prob.feasibility, 0.5 * (0.5 * prob.scale * prob.margin) ** 2, "feasibility", None)
+        run(prob.feasibility, 0.5 * (0.5 * prob.scale * prob.margin) ** 2, "feasibility", None,
+            phase_ftol=min(ftol, _FEASIBILITY_FTOL))
         feasible = prob.strictly_inside(x)
     if not feasible:
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
@@ -504,7 +511,7 @@ def relax(
     margin: float = 0.5,
     warm_starts: tuple[float, ...] = (8.0,),
     linear_solver: str | None = None,
-    ftol: float = 1e-4,
+    ftol: float = 1e-3,
     xtol: float = 1e-10,
     callback: Callable[[int, float], None] | None = None,
 ) -> RelaxResult:
@@ -543,9 +550,11 @@ def relax(
         gradients (inexact, for large frames); by default LDL^T up to 5,000 unknowns, CG beyond (at 10^4 nodes
         CG's inexact iterations took 0.17 s, CHOLMOD's exact ones 0.30 s).
     ftol : float
-        ``equalize``: a feasibility or warm-start phase stops when an iteration lowers its cost by less than this
-        fraction (1e-6 before: thesis fixed / slide 111 / 250 iterations for 3.237 / 0.399 mm, now 99 / 217
-        for 3.233 / 0.402 mm; hex frames and the dome alike).
+        ``equalize``: a warm-start phase stops when an iteration lowers its cost by less than this fraction (the
+        feasibility phase at its cost target, or at min(ftol, 1e-6)). 1e-3: thesis fixed / slide / free 81 /
+        212 / 109 iterations for std 3.235 / 0.4015 / 1e-8 mm; 1e-4 (before): 93 / 212 / 112 for 3.233 /
+        0.4022 / 2e-8 mm; 3e-3: slide 0.419 mm, and on hex 15 x 30 free a cell wound twice round (see
+        docs/relax.md).
     xtol : float
         ``thesis``: stop when no (u, v) moves by more than this.
     callback : callable, optional
