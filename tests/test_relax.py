@@ -293,3 +293,14 @@ def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
     plain = hf.relax(frame, srf, "equalize", "free")
     assert plain.report["phases"][-1]["angles"] == "fold"
     assert plain.report["after"]["std"] > 10 * res.report["after"]["std"] + 0.5
+
+
+def test_a_crawling_interior_point_lowers_mu_instead_of_running_to_its_cap(thesis):
+    """From a 9-degree warm start the fixed thesis case's interior point crawled along active curved
+    constraints (steps cut to ~1e-2, the merit lowered by 2e-5 of the cost per iteration) until the iteration
+    cap: 312 iterations in all. A cut-back step that barely lowers the merit now counts as a solved barrier
+    problem (IPSettings.stall_tol): 96 iterations, std 3.239 mm against 3.231 from the crawl."""
+    srf, frame = thesis
+    res = hf.relax(frame, srf, "equalize", "fixed", warm_starts=(9.0,))
+    assert res.report["iterations"] <= 200
+    assert res.report["envelope_ok"] and res.report["after"]["std"] <= 3.3

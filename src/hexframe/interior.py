@@ -9,7 +9,9 @@
 diagonal of J^T J, lam a small Levenberg damping) and takes a backtracking Armijo step on the barrier
 merit ``1/2 |r|^2 - mu sum log s`` that keeps every slack ``s`` positive. The duals ``z`` follow the Newton
 step with their own fraction-to-boundary step length. The barrier parameter ``mu`` drops by ``kappa`` (at most
-once per iteration, re-using the factorisation) when the Newton decrement says the barrier problem is solved.
+once per iteration, re-using the factorisation) when the Newton decrement says the barrier problem is solved,
+or when a step the line search had to cut back barely lowered the merit (a crawl along an active curved
+constraint, which the model does not see; at ``mu_min`` the run then stops).
 Every constraint is in the matrix at every iteration, so its sparsity pattern never changes and the
 factorisation's analysis is done once. Second derivatives are left out, of the residuals (sum r_i d2r_i) and
 of the constraints (sum z_i d2c_i), unless the caller passes a positive semidefinite model of the latter
@@ -50,6 +52,11 @@ class IPSettings:
         Newton decrement squared) is below ``inner_tol`` times (cost + mu * number of slacks)
     tol : the last one (at ``mu_min``) when it is below ``tol`` times that
     ftol : at ``mu_min``, also stop when an iteration lowers the merit by less than this fraction
+    stall_tol : a step cut back by the line search that lowers the merit by less than this fraction of
+        (cost + mu * number of slacks) counts as solving the barrier problem (mu drops; at ``mu_min`` the run
+        stops): along an active curved constraint, which the Gauss-Newton model does not see, the steps are
+        cut to ~1e-2 and the merit crawls (measured: 220 such iterations, each lowering it by 2e-5 of the
+        cost, on the fixed thesis relaxation from a 9-degree warm start)
     tau : fraction-to-boundary factor for slacks and duals
     lam0 : Levenberg damping times the diagonal of J^T J, raised (x4, at most to 1) when a step must be cut
         back and lowered (/3) when a full step is accepted. The constraints' part of the diagonal is left out,
@@ -65,6 +72,7 @@ class IPSettings:
     inner_tol: float = 1e-3
     tol: float = 1e-10
     ftol: float = 1e-12
+    stall_tol: float = 1e-4
     tau: float = 0.995
     lam0: float = 1e-6
     solver: str = "auto"
@@ -159,6 +167,7 @@ def interior_point(
     gram = None
     reason, converged, it = "iteration limit", False, 0
     m = c.size
+    stalled = False  # the last step was cut back and barely lowered the merit (see IPSettings.stall_tol)
     for it in range(1, cfg.max_iter + 1):
         sigma = np.zeros(m)
         sigma[lo_idx] += z_lo / s_lo
@@ -188,7 +197,7 @@ def interior_point(
             rhs = np.where(held, 0.0, -grad)
             dx = solved[1].solve(rhs)
             predicted = -float(grad @ dx)  # twice the model decrease (the Newton decrement squared)
-            solved_barrier = predicted <= cfg.inner_tol * (cost + mu * n_slack)
+            solved_barrier = stalled or predicted <= cfg.inner_tol * (cost + mu * n_slack)
             if attempt or not solved_barrier or mu <= cfg.mu_min:
                 break
             mu = max(cfg.mu_min, cfg.kappa * mu)
@@ -234,6 +243,7 @@ def interior_point(
             if neg.any():
                 alpha_z = min(alpha_z, float(np.min(-cfg.tau * z[neg] / dz[neg])))
         decrease = phi - phi_new
+        stalled = alpha < 1.0 and decrease <= cfg.stall_tol * (cost + mu * n_slack)
         x, r, jac, c, a = x_new, r_new, jac_new, c_new, a_new
         s_lo, s_hi, phi = sl_new, sh_new, phi_new
         z_lo = np.clip(z_lo + alpha_z * dz_lo, 1e-10 * mu / s_lo, 1e10 * mu / s_lo)
@@ -244,6 +254,9 @@ def interior_point(
                   alpha, alpha_z, lam, int(held.sum()))
         if callback is not None:
             callback(it, cost)
+        if mu <= cfg.mu_min and stalled:
+            reason, converged = "stalled at mu_min: cut-back steps barely lower the merit", True
+            break
         if mu <= cfg.mu_min and decrease <= cfg.ftol * max(abs(phi + decrease), 1e-300):
             reason, converged = "relative decrease below ftol at mu_min", True
             break
