@@ -257,7 +257,7 @@ def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):
 @pytest.mark.parametrize("boundary,std_bar,var_bar", [("slide", 1.0, 80), ("free", 0.1, 15)])
 def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     """Issue 3's bar for slide (std <= 1 mm, <= 80 variations) and, with a free boundary, close to one length
-    (measured 0.4015 mm / 37 and 1e-8 mm / 1; docs/relax.md). The free bound leaves room for round-off: the
+    (measured 0.4013 mm / 37 and 8e-9 mm / 1; docs/relax.md). The free bound leaves room for round-off: the
     path is sensitive to it (the barrier phases before the interior point gave 0.003 mm / 1, and a different
     LDL^T ordering there 0.038 mm / 7)."""
     after = thesis_results[boundary].report["after"]
