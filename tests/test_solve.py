@@ -148,7 +148,8 @@ def test_angle_values_jacobian_matches_finite_differences(thesis):
 def test_tighten_spends_the_tolerance_on_the_surface(thesis):
     """The seed grid at num = 20, K = 1, sliding boundary: the solve meets the tolerance exactly but leaves nodes
     up to 20 mm off the surface; the tightening moves every strut within the tolerance instead and brings the
-    worst node to 0.34 mm (measured; 4.2 mm without its curvature model, after 300 iterations)."""
+    worst node to 0.58 mm (measured; 0.34 mm before the barrier damping of the offsets-free variables, 4.2 mm
+    without the curvature model, after 300 iterations)."""
     f = hf.tessellate(thesis, layout="thesis", num=20)
     plain = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide", tighten=False)
     rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide")
@@ -163,6 +164,17 @@ def test_tighten_spends_the_tolerance_on_the_surface(thesis):
     roles = slide_roles(f, thesis)  # (u free, v free) of the boundary nodes
     on_u = np.asarray(f.boundary) & ~roles[:, 0]  # boundary nodes holding u stay on their iso-line
     np.testing.assert_allclose(rat.frame.uv[on_u, 0], f.uv[on_u, 0], atol=1e-12)
+
+
+def test_tighten_damps_the_variables_no_residual_touches(thesis):
+    """The seed grid at num = 30, K = 1, free boundary: the tightening's residuals are the nodes' offsets from
+    the surface, so the Levenberg damping on J^T J's diagonal left the nodes' (u, v) and the target undamped,
+    and the line search cut every step ~100-fold: 300 iterations for 2.57 mm. Damped by the constraints'
+    diagonal there, it reaches the surface (1e-9 mm, measured) in 79."""
+    f = hf.tessellate(thesis, layout="thesis", num=30)
+    rep = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free").report
+    assert rep["tighten"]["ran"] and rep["tighten"]["adopted"] and rep["tighten"]["iterations"] < 200
+    assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3 and rep["quality"]["ok"]
 
 
 def test_tighten_leaves_an_on_surface_result_alone(thesis, seed_frame):

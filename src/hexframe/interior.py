@@ -61,7 +61,10 @@ class IPSettings:
     lam0 : Levenberg damping times the diagonal of J^T J, raised (x4, at most to 1) when a step must be cut
         back and lowered (/3) when a full step is accepted. The constraints' part of the diagonal is left out,
         and the cap kept: both made the damping stall the steps along an active curved constraint (the
-        Gauss-Newton model does not see its curvature, so such steps are cut back)
+        Gauss-Newton model does not see its curvature, so such steps are cut back). A variable that no
+        residual touches is damped by the constraints' diagonal A^T Sigma A instead: undamped, the
+        rationalisation's tightening (residuals on the nodes' offsets only) had its steps cut ~100-fold by
+        the line search for 300 iterations (K = 1 free, 0.70 mm off the surface; now 70 iterations, 1.5e-9 mm)
     solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "ldl", "cholmod")
     """
 
@@ -183,9 +186,16 @@ def interior_point(
             y[hi_idx] -= z_hi
             pos, vals = gram.positions(curvature(x, y))
             normal += np.bincount(pos, vals, minlength=normal.size)
-        d_res = np.bincount(blocks[0].indices, blocks[0].data ** 2, minlength=n)  # damping: J^T J's diagonal
-        d_res = np.maximum(d_res, 1e-12 * max(d_res.max(initial=0.0), 1.0))  # (Sigma's would stall the
-        solved = None  # tangential steps)
+        # damping: J^T J's diagonal (Sigma's would stall the tangential steps), and the barrier's for the
+        # variables no residual touches (without any, their steps have no scale)
+        d_res = np.bincount(blocks[0].indices, blocks[0].data ** 2, minlength=n)
+        floor = 1e-12 * max(d_res.max(initial=0.0), 1.0)
+        if np.any(d_res <= floor):
+            rows = np.repeat(np.arange(m), np.diff(blocks[1].indptr))
+            d_bar = np.bincount(blocks[1].indices, blocks[1].data ** 2 * sigma[rows], minlength=n)
+            d_res = np.where(d_res > floor, d_res, d_bar)
+        d_res = np.maximum(d_res, floor)
+        solved = None
         for attempt in range(2):  # the Newton step; a solved barrier problem lowers mu once and re-solves
             w = np.zeros(m)
             w[lo_idx] += mu / s_lo
