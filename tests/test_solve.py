@@ -146,10 +146,11 @@ def test_angle_values_jacobian_matches_finite_differences(thesis):
 
 
 def test_tighten_spends_the_tolerance_on_the_surface(thesis):
-    """The seed grid at num = 20, K = 1, sliding boundary: the solve meets the tolerance exactly but leaves nodes
-    up to 20 mm off the surface; the tightening moves every strut within the tolerance instead and brings the
-    worst node to 0.58 mm (measured; 0.34 mm before the barrier damping of the offsets-free variables, 4.2 mm
-    without the curvature model, after 300 iterations)."""
+    """The seed grid at num = 20, K = 1, sliding boundary: the passes meet the tolerance exactly but leave nodes
+    20-40 mm off the surface; the tightening, run right after the first feasible pass, moves every strut within
+    the tolerance instead and brings every node onto the surface (4.4e-10 mm measured), so no further pass
+    runs. Before: 0.58 mm, tightening the last pass (0.34 mm before the damping of the variables no residual
+    touches; 4.2 mm without the length constraints' curvature model, after 300 iterations)."""
     f = hf.tessellate(thesis, layout="thesis", num=20)
     plain = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide", tighten=False)
     rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide")
@@ -157,9 +158,10 @@ def test_tighten_spends_the_tolerance_on_the_surface(thesis):
     rep = rat.report
     assert rat.converged, rep["reason"]
     assert rep["tighten"]["ran"] and rep["tighten"]["adopted"]
-    assert rep["tighten"]["deviation_max_before"] == pytest.approx(plain.report["deviation_max"])
+    assert rep["tighten"]["after_pass"] == 1 and rep["passes"] == 1
+    assert rep["tighten"]["deviation_max_before"] >= plain.report["deviation_max"]
     assert rep["max_length_error"] <= 0.1 and rep["struts_outside_tol"] == 0
-    assert rep["deviation_max"] < 1.0
+    assert rep["deviation_max"] < 1e-3
     assert rep["quality"]["ok"]
     roles = slide_roles(f, thesis)  # (u free, v free) of the boundary nodes
     on_u = np.asarray(f.boundary) & ~roles[:, 0]  # boundary nodes holding u stay on their iso-line
@@ -170,7 +172,7 @@ def test_tighten_damps_the_variables_no_residual_touches(thesis):
     """The seed grid at num = 30, K = 1, free boundary: the tightening's residuals are the nodes' offsets from
     the surface, so the Levenberg damping on J^T J's diagonal left the nodes' (u, v) and the target undamped,
     and the line search cut every step ~100-fold: 300 iterations for 2.57 mm. Damped by the constraints'
-    diagonal there, it reaches the surface (1e-9 mm, measured) in 79."""
+    diagonal there, it reaches the surface (9e-11 mm, measured) in 123, right after the first pass."""
     f = hf.tessellate(thesis, layout="thesis", num=30)
     rep = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free").report
     assert rep["tighten"]["ran"] and rep["tighten"]["adopted"] and rep["tighten"]["iterations"] < 200

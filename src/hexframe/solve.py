@@ -542,12 +542,13 @@ def rationalize(
         schedule again from its result (re-clustering its lengths) up to this many times; the best pass is
         returned.
     tighten : bool
-        ``solve``: when the best pass meets the tolerance and the envelope but leaves a node more than 1e-3
-        off the surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut
-        within ``tol - precision`` of its target and every node angle inside ``angles`` (a primal-dual interior
-        point; the assignment stays, the targets move unless held). Kept when it lowers the worst deviation;
-        ``report["tighten"]`` says what it did. The lengths then sit anywhere within the tolerance, not at the
-        targets exactly.
+        ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
+        surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
+        ``tol - precision`` of its target and every node angle inside ``angles`` (a primal-dual interior point;
+        the assignment stays, the targets move unless held). It runs on the first such pass (no more passes
+        if it brings every node within 1e-3) and, if a later pass is better, on the best one. Kept when it
+        lowers the worst deviation; ``report["tighten"]`` says what it did (``after_pass``: which pass). The
+        lengths then sit anywhere within the tolerance, not at the targets exactly.
 
     Returns
     -------
@@ -585,6 +586,28 @@ def rationalize(
                  "released_struts": int(out["released"].sum())}
     else:
         current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
+        tightened, tightened_pass = {"ran": False}, None
+
+        def tighten_best():
+            """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
+            nonlocal best, total_iters
+            merit, cand, tg_c, assign_c, info_c, att = best
+            held_t = np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
+            out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_t,
+                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER)
+            done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
+            if out is None:
+                done["reason"] = "the best pass is not strictly inside the band and the envelope"
+                return done
+            new_c = frame.with_nodes(out[0], out[1])
+            rep_t = _report(frame, new_c, surface, out[2], assign_c, t, angles, {})[0]
+            better = rep_t["struts_outside_tol"] == 0 and rep_t["envelope_ok"] and rep_t["deviation_max"] < merit[2]
+            done.update(out[3], deviation_max_after=rep_t["deviation_max"], adopted=bool(better))
+            total_iters += out[3]["iterations"]
+            if better:
+                best = ((False, 0, rep_t["deviation_max"]), new_c, out[2], assign_c, info_c, att)
+            return done
+
         for attempt in range(int(restarts) + 1):
             held = np.full(clus_a.k, True) if fix_targets else np.isin(clus_a.targets, pins)
             x, uv, tg_all, assign_all, info = _solve(
@@ -603,6 +626,11 @@ def rationalize(
             if not merit[0]:  # feasible: go on only while the worst deviation still falls by more than 5%
                 if merit[2] <= precision or (last_dev is not None and merit[2] >= 0.95 * last_dev):
                     break
+                # the first feasible pass off the surface: the tightening may bring it on (then no more passes)
+                if tighten and tightened_pass is None and merit[2] > _TIGHTEN_ABOVE and best[5] == attempt:
+                    tightened, tightened_pass = tighten_best(), attempt
+                    if best[0][2] <= _TIGHTEN_ABOVE:
+                        break
                 last_dev = merit[2]
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
             current = cand
@@ -611,24 +639,9 @@ def rationalize(
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, None, pins, stuck)
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
+        if tighten and not best[0][0] and best[0][2] > _TIGHTEN_ABOVE and best[5] != tightened_pass:
+            tightened = tighten_best()  # the best pass is another than the one tightened (or none was)
         merit, new, tg, assign, info, attempt = best
-        tightened = {"ran": False}
-        if tighten and not merit[0] and merit[2] > _TIGHTEN_ABOVE:
-            held = np.full(tg.size, True) if fix_targets else np.isin(tg, pins)
-            out = _tighten(new, surface, tg, assign, boundary=boundary, held_targets=held, band=t - precision,
-                           angles=angles, max_iter=_TIGHTEN_ITER)
-            tightened = {"ran": out is not None, "deviation_max_before": float(merit[2])}
-            if out is None:
-                tightened["reason"] = "the best pass is not strictly inside the band and the envelope"
-            else:
-                cand = frame.with_nodes(out[0], out[1])
-                rep_c = _report(frame, cand, surface, out[2], assign, t, angles, {})[0]
-                better = (rep_c["struts_outside_tol"] == 0 and rep_c["envelope_ok"]
-                          and rep_c["deviation_max"] < merit[2])
-                tightened.update(out[3], deviation_max_after=rep_c["deviation_max"], adopted=bool(better))
-                total_iters += out[3]["iterations"]
-                if better:
-                    new, tg = cand, out[2]
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "immovable_struts": int(stuck.sum()),
