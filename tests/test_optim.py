@@ -127,6 +127,9 @@ def test_gram_matrix_matches_the_sparse_products():
         got = gram.matrix(gram.values(blocks, [None, w])).toarray()
         want = (j.T @ j + a.T @ sp.diags(w) @ a).toarray()
         np.testing.assert_allclose(got, np.triu(want), atol=1e-13)
+        d_j, d_a = gram.diagonals(blocks, [None, w])
+        np.testing.assert_allclose(d_j, (j.T @ j).diagonal(), atol=1e-13)
+        np.testing.assert_allclose(d_a, (a.T @ sp.diags(w) @ a).diagonal(), atol=1e-13)
     assert gram.matrix(np.zeros(gram.rows.size)).diagonal().size == 40
     assert gram.diagonal_positions.size == 40 and np.all(gram.rows[gram.diagonal_positions] == np.arange(40))
     row, col = np.argwhere(a.toarray() == 0.0)[0]

@@ -188,13 +188,9 @@ def interior_point(
             normal += np.bincount(pos, vals, minlength=normal.size)
         # damping: J^T J's diagonal (Sigma's would stall the tangential steps), and the barrier's for the
         # variables no residual touches (without any, their steps have no scale)
-        d_res = np.bincount(blocks[0].indices, blocks[0].data ** 2, minlength=n)
+        d_res, d_bar = gram.diagonals(blocks, [None, sigma])
         floor = 1e-12 * max(d_res.max(initial=0.0), 1.0)
-        if np.any(d_res <= floor):
-            rows = np.repeat(np.arange(m), np.diff(blocks[1].indptr))
-            d_bar = np.bincount(blocks[1].indices, blocks[1].data ** 2 * sigma[rows], minlength=n)
-            d_res = np.where(d_res > floor, d_res, d_bar)
-        d_res = np.maximum(d_res, floor)
+        d_res = np.maximum(np.where(d_res > floor, d_res, d_bar), floor)
         solved = None
         for attempt in range(2):  # the Newton step; a solved barrier problem lowers mu once and re-solves
             w = np.zeros(m)

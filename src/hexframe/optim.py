@@ -263,7 +263,7 @@ class GramMatrix:
         return out
 
     def matches(self, blocks: list[sp.spmatrix]) -> bool:
-        """Whether ``blocks`` have the patterns this was built for (so that :meth:`__call__` applies)."""
+        """Whether ``blocks`` have the patterns this was built for (so that :meth:`values` applies)."""
         return len(blocks) == len(self._patterns) and all(
             sp.isspmatrix_csr(b) and b.has_canonical_format and np.array_equal(b.indptr, p[0])
             and np.array_equal(b.indices, p[1]) for b, p in zip(blocks, self._patterns, strict=True))
@@ -275,6 +275,12 @@ class GramMatrix:
                   for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
         data = np.concatenate(scaled)
         return np.bincount(self._target, data[self._e1] * data[self._e2], minlength=self._keys.size)
+
+    def diagonals(self, blocks: list[sp.spmatrix], weights: list[np.ndarray | None]) -> list[np.ndarray]:
+        """Each block's own part of the diagonal, diag(M_b^T diag(w_b) M_b) (n,) per block (same arguments as
+        :meth:`values`)."""
+        return [np.bincount(b.indices, b.data ** 2 if w is None else b.data ** 2 * w[rows], minlength=self.n)
+                for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
 
     def positions(self, m: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
         """Where the upper-triangle entries of the symmetric ``m`` (n, n) land among the stored entries, and
