@@ -64,7 +64,8 @@ class IPSettings:
         Gauss-Newton model does not see its curvature, so such steps are cut back). A variable that no
         residual touches is damped by the constraints' diagonal A^T Sigma A instead: undamped, the
         rationalisation's tightening (residuals on the nodes' offsets only) had its steps cut ~100-fold by
-        the line search for 300 iterations (K = 1 free, 0.70 mm off the surface; now 70 iterations, 1.5e-9 mm)
+        the line search for 300 iterations (thesis K = 1 free, tightening the last pass: 0.70 mm off the
+        surface; damped, 70 iterations to 1.5e-9 mm)
     solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "ldl", "cholmod")
     """
 

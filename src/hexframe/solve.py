@@ -379,8 +379,9 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     point from the solve's result (:mod:`hexframe.interior`); targets move too unless held, the assignment
     stays. The length constraints' curvature is modelled (its positive semidefinite Gauss-Newton part): without
     it the steps along the curved band were cut to 1e-2 and 300 iterations left the thesis grid at num = 20,
-    K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194. Returns x (n, 3), uv (n, 2), targets and
-    figures, or None when the result is not strictly inside those constraints (nothing to start from)."""
+    K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194 (session 4, tightening the last pass).
+    Returns x (n, 3), uv (n, 2), targets and figures, or None when the result is not strictly inside those
+    constraints (nothing to start from)."""
     n, k = frame.n_nodes, targets.size
     uvh = _foot_offsets(frame, surface)
     z = np.concatenate([uvh.ravel(), np.asarray(targets, dtype=np.float64)])
@@ -588,12 +589,14 @@ def rationalize(
         current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
         tightened, tightened_pass = {"ran": False}, None
 
+        def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
+            return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
+
         def tighten_best():
             """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
             nonlocal best, total_iters
             merit, cand, tg_c, assign_c, info_c, att = best
-            held_t = np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
-            out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_t,
+            out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_for(tg_c),
                            band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER)
             done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
             if out is None:
@@ -609,11 +612,11 @@ def rationalize(
             return done
 
         for attempt in range(int(restarts) + 1):
-            held = np.full(clus_a.k, True) if fix_targets else np.isin(clus_a.targets, pins)
             x, uv, tg_all, assign_all, info = _solve(
-                current, surface, clus_a, boundary=boundary, held_targets=held, angles=angles, margin=margin,
-                precision=precision, max_iter=250 if max_iter is None else int(max_iter), reassign=reassign,
-                schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule), callback=callback)
+                current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
+                margin=margin, precision=precision, max_iter=250 if max_iter is None else int(max_iter),
+                reassign=reassign, schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule),
+                callback=callback)
             total_iters += info["iterations"]
             runs = attempt + 1
             cand = frame.with_nodes(x, uv)
@@ -641,7 +644,7 @@ def rationalize(
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
         if tighten and not best[0][0] and best[0][2] > _TIGHTEN_ABOVE and best[5] != tightened_pass:
             tightened = tighten_best()  # the best pass is another than the one tightened (or none was)
-        merit, new, tg, assign, info, attempt = best
+        _, new, tg, assign, info, attempt = best
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "immovable_struts": int(stuck.sum()),
