@@ -48,6 +48,61 @@ def test_jacobians_match_finite_differences(thesis):
     assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * scale
 
 
+def test_turn_jacobian_matches_finite_differences(thesis):
+    """The corner-turn hinges (convex cells), some of them active, off the surface."""
+    f = hf.tessellate(thesis, cells=(3, 3))
+    n = f.n_nodes
+    rng = np.random.default_rng(3)
+    uv = 0.5 + 0.9 * (f.uv - 0.5) + rng.normal(0, 1e-3, (n, 2))
+    corners = hf.envelope.corner_triplets(f.cells)
+    axes = np.repeat(thesis.normal(uv[f.cells].mean(axis=1)[:, 0], uv[f.cells].mean(axis=1)[:, 1]), 6, axis=0)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 1, w_angle=50.0, corners=corners, axes=axes,
+                     turn_min=0.85)
+
+    def fun(z):
+        u = z.reshape(n, 3)
+        x, dx = st.positions(thesis, u)
+        return st.assemble([st.turn(terms, x, dx)], 3 * n)
+
+    z = np.column_stack([uv, rng.normal(0, 5, n)]).ravel()
+    r, jac = fun(z)
+    assert 0 < np.count_nonzero(r) < r.size
+    assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * np.abs(jac.toarray()).max()
+
+
+def test_turn_values_tell_a_reflex_corner():
+    """A regular hexagon turns sin 60 degrees at every corner; one corner pushed in past its neighbours' chord
+    turns the other way (negative), its neighbours further, while its node angle stays inside the envelope."""
+    ang = np.radians(60.0 * np.arange(6))
+    x = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(6)]) * 50.0
+    cells = np.arange(6)[None, :]
+    terms = st.Terms(6, np.zeros((0, 2), dtype=np.int64), np.zeros((0, 3), dtype=np.int64), 1,
+                     corners=hf.envelope.corner_triplets(cells), axes=np.tile([0.0, 0.0, 1.0], (6, 1)))
+    np.testing.assert_allclose(st.turn_values(terms, x)[0], np.sin(np.radians(60.0)), atol=1e-12)
+    dented = x.copy()
+    dented[0] = [15.0, 0.0, 0.0]  # inside the chord between corners 5 and 1 (at x = 25)
+    tau = st.turn_values(terms, dented)[0]
+    assert tau[0] < -0.25 and np.all(tau[1:] > 0)
+    a, b = dented[1] - dented[0], dented[5] - dented[0]
+    assert 60.0 < np.degrees(np.arccos(a @ b / np.linalg.norm(a) / np.linalg.norm(b))) < 165.0
+
+
+def test_a_folded_cell_restarts_the_passes_with_convex_cells(thesis):
+    """Hex 20 x 20 cells of the thesis surface, K = 1, free boundary: the first pass ends with every strut at
+    the length and the nodes on the surface, but one cell folded over (self-intersecting; its node angles all
+    inside the envelope). Measured before: seven passes, all failing so. The second pass, from the input with
+    every cell corner held convex, meets the tolerance and the envelope on the surface (4.4e-10 mm)."""
+    f = hf.tessellate(thesis, cells=(20, 20))
+    rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free")
+    rep = rat.report
+    assert rep["convex_cells_from_pass"] == 2 and rep["best_pass"] == 2
+    assert rat.converged, rep["reason"]
+    assert rep["quality"]["ok"] and rep["quality"]["self_intersecting_cells"] == 0
+    assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3
+    assert rat.targets.size == 1
+
+
 def test_positions_offset_along_normal(thesis):
     uvh = np.array([[0.4, 0.6, 3.0], [0.5, 0.5, -2.0]])
     x, dx = st.positions(thesis, uvh)

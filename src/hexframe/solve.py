@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from . import metrics
 from .checks import angle_range, positive_int, positive_number
 from .cluster import CLUSTER_METHODS, Clustering, cluster, cover_count
+from .envelope import corner_triplets
 from .errors import SettingsError
 from .frame import Frame
 from .interior import IPSettings, interior_point
@@ -44,6 +45,7 @@ from .solve_terms import (
     length,
     length_curvature,
     positions,
+    turn,
 )
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts"]
@@ -234,6 +236,8 @@ def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndar
         blocks = [closeness(terms, uvh), length(terms, x, dx, tg, a)]
         if terms.triples.shape[0] and terms.w_angle > 0:
             blocks.append(angle(terms, x, dx))
+        if terms.corners is not None and terms.w_angle > 0:
+            blocks.append(turn(terms, x, dx))
         return assemble(blocks, prob.free_idx.size, prob.colmap)
     return fun
 
@@ -324,21 +328,34 @@ def _foot_offsets(frame: Frame, surface) -> np.ndarray:
     return uvh
 
 
+def _convex_cells(frame: Frame, surface, margin: float) -> dict[str, Any]:
+    """The corner-turn hinges' part of :class:`Terms` for ``frame``'s cells: their corners, the unit surface
+    normal at each cell's mean foot point (what ``metrics.quality`` projects the cell along) for each of its
+    corners, and the smallest turn sine, sin(margin degrees)."""
+    cuv = frame.uv[frame.cells].mean(axis=1)
+    nrm = surface.normal(cuv[:, 0], cuv[:, 1], clamp=True)
+    nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    return {"corners": corner_triplets(frame.cells), "axes": np.repeat(nrm, frame.cells.shape[1], axis=0),
+            "turn_min": float(np.sin(np.radians(margin)))}
+
+
 def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray,
            angles: tuple[float, float], margin: float, precision: float, max_iter: int, reassign: bool,
-           schedule, callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-    """Run the continuation stages and the polish; returns x (n,3), uv (n,2), targets, assignment, figures."""
+           schedule, convex: bool, callback) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Run the continuation stages and the polish; returns x (n,3), uv (n,2), targets, assignment, figures.
+    ``convex``: the stages also hold every cell corner convex (:func:`hexframe.solve_terms.turn`)."""
     n, k = frame.n_nodes, clus.k
     uvh = _foot_offsets(frame, surface)
     z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
     assignment = clus.assignment.copy()
     lo, hi = np.radians(angles[0] + margin), np.radians(angles[1] - margin)
     triples = angle_triples(n, frame.struts)
+    cells = _convex_cells(frame, surface, margin) if convex and frame.n_cells else {}
     iters, stages = 0, []
     for si, (w_len, w_ang, on_surface, share, *rest) in enumerate(schedule):
         ftol = float(rest[0]) if rest else _STAGE_FTOL
         prob = _Problem(frame, surface, k, boundary, held_targets, bool(on_surface))
-        terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi))
+        terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi), **cells)
         if reassign and w_len > 1.0:  # stiff stages: freeze the assignment (nearest target now) to stay smooth
             uvh_, tg_ = prob.split(z)
             assignment = _assign(positions(surface, uvh_)[0], frame.struts, tg_)
@@ -587,6 +604,7 @@ def rationalize(
                  "released_struts": int(out["released"].sum())}
     else:
         current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
+        convex_from = None  # the pass from which the stages hold every cell convex
         tightened, tightened_pass = {"ran": False}, None
 
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
@@ -616,7 +634,7 @@ def rationalize(
                 current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
                 margin=margin, precision=precision, max_iter=250 if max_iter is None else int(max_iter),
                 reassign=reassign, schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule),
-                callback=callback)
+                convex=convex_from is not None, callback=callback)
             total_iters += info["iterations"]
             runs = attempt + 1
             cand = frame.with_nodes(x, uv)
@@ -635,6 +653,12 @@ def rationalize(
                     if best[0][2] <= _TIGHTEN_ABOVE:
                         break
                 last_dev = merit[2]
+            folded = rep_c["quality"]["self_intersecting_cells"] + rep_c["quality"]["inverted_cells"]
+            if folded and convex_from is None:
+                # a cell folded over (node angles cannot see it: a reflex corner of 200 degrees has a node angle
+                # of 160): start again from the input, the stages now holding every cell convex
+                convex_from, current, clus_a = attempt + 1, frame, clus
+                continue
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
             current = cand
             lens_c = metrics.strut_lengths(cand)
@@ -647,6 +671,7 @@ def rationalize(
         _, new, tg, assign, info, attempt = best
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
+                 "convex_cells_from_pass": None if convex_from is None else convex_from + 1,
                  "immovable_struts": int(stuck.sum()),
                  "immovable_targets": cover_count(lens0[stuck], t),
                  "pinned_targets": [float(p) for p in pins]}

@@ -12,7 +12,9 @@ Blocks (each returns ``r (k,)`` and the Jacobian's triplets ``rows, cols, vals``
 * closeness ``w_s h_i``;
 * length ``w_L (|x_b - x_a| - t_{c(s)})``;
 * node angle ``w_a (theta - clip(theta, lo, hi))`` for the angle ``theta`` (radians) between each pair of struts
-  at a 3-strut node, zero inside the envelope ``[lo, hi]`` (a hinge).
+  at a 3-strut node, zero inside the envelope ``[lo, hi]`` (a hinge);
+* corner turn ``w_a max(t_min - tau, 0)`` (optional, :func:`turn`) for every cell corner, ``tau`` the sine of
+  its turn about the cell's normal: a hinge that keeps the cells convex.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import scipy.sparse as sp
 from .metrics import node_struts
 
 __all__ = ["Terms", "positions", "closeness", "length", "length_curvature", "angle", "angle_values", "angle_triples",
-           "assemble"]
+           "turn", "turn_values", "assemble"]
 
 
 def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
@@ -78,7 +80,10 @@ class Terms:
     """Everything fixed during a solve: topology, weights, envelope.
 
     struts : (m, 2) int64; triples : (a, 3) int64 from :func:`angle_triples`; k : number of targets;
-    w_close, w_length, w_angle : weights; angle_lo, angle_hi : the envelope's min and max angle (radians).
+    w_close, w_length, w_angle : weights; angle_lo, angle_hi : the envelope's min and max angle (radians);
+    corners : (6c, 3) int64 (previous, corner, next) of every cell corner (``envelope.corner_triplets``) and
+    axes : (6c, 3) float, the unit normal each corner turns about, for the corner-turn hinges of :func:`turn`
+    (None: no such hinges); turn_min : the smallest corner-turn sine they allow.
     """
 
     n: int
@@ -90,6 +95,9 @@ class Terms:
     w_angle: float = 1.0
     angle_lo: float = np.pi / 3
     angle_hi: float = np.radians(165.0)
+    corners: np.ndarray | None = None
+    axes: np.ndarray | None = None
+    turn_min: float = 0.0
 
 
 def _node_cols(nodes: np.ndarray) -> np.ndarray:
@@ -185,6 +193,39 @@ def angle_values(t: Terms, x: np.ndarray, dx: np.ndarray | None) -> tuple[np.nda
     if dx is None:
         return (parts[0],)
     return (parts[0], *_angle_jacobian(t, dx, np.arange(parts[0].size), parts, 1.0))
+
+
+def turn_values(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every cell corner's turn sine ``tau = ((x_c - x_p) x (x_n - x_c)) . n / (|x_c - x_p| |x_n - x_c|)`` (6c,),
+    with the two sides and their lengths it was computed from. Cells are listed counter-clockwise about the
+    surface normal, so a convex corner has tau > 0. tau > 0 at every corner holds each cell convex, simple and
+    upright (as seen along its normal), which node angles alone do not: a reflex corner of 200 degrees has a
+    node angle of 160. With node angles in [60, 165] degrees, |tau| of a planar cell's corner is at least
+    sin 15 degrees, so a corner cannot turn reflex without first leaving the angle envelope."""
+    p, c, n = t.corners[:, 0], t.corners[:, 1], t.corners[:, 2]
+    e1, e2 = x[c] - x[p], x[n] - x[c]
+    l1 = np.maximum(np.linalg.norm(e1, axis=1), 1e-150)  # 1e-150: the product stays a positive double
+    l2 = np.maximum(np.linalg.norm(e2, axis=1), 1e-150)
+    tau = np.einsum("ij,ij->i", np.cross(e1, e2), t.axes) / (l1 * l2)
+    return tau, e1, e2, l1, l2
+
+
+def turn(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Hinge ``w_a max(turn_min - tau, 0)`` on every cell corner (:func:`turn_values`): (6c,) and its Jacobian
+    (rows only where the hinge is active)."""
+    tau, e1, e2, l1, l2 = turn_values(t, x)
+    w = t.w_angle
+    r = w * np.maximum(t.turn_min - tau, 0.0)
+    act = np.flatnonzero(tau < t.turn_min)
+    e1, e2, l1, l2, ta, ax = e1[act], e2[act], l1[act], l2[act], tau[act], t.axes[act]
+    # d tau / d e1 and d e2, with e1 = x_c - x_p, e2 = x_n - x_c; the residual is -w tau
+    g1 = -w * (np.cross(e2, ax) / (l1 * l2)[:, None] - (ta / l1**2)[:, None] * e1)
+    g2 = -w * (np.cross(ax, e1) / (l1 * l2)[:, None] - (ta / l2**2)[:, None] * e2)
+    p, c, n = t.corners[act, 0], t.corners[act, 1], t.corners[act, 2]
+    vals = np.column_stack([np.einsum("si,sij->sj", -g1, dx[p]), np.einsum("si,sij->sj", g1 - g2, dx[c]),
+                            np.einsum("si,sij->sj", g2, dx[n])])
+    cols = np.column_stack([_node_cols(p), _node_cols(c), _node_cols(n)])
+    return r, np.repeat(act, 9), cols.ravel(), vals.ravel()
 
 
 def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarray | None = None
