@@ -10,7 +10,8 @@
     residuals, with a small margin) and foot points inside the domain (bounds). Solved by bounded sparse
     Levenberg-Marquardt (:mod:`hexframe.optim`) with continuation on the length weight, the strut-to-class
     assignment revisited between stages (each strut to its nearest target), then a Gauss-Newton polish that
-    meets the length constraints to ``precision`` (minimum-norm steps in the Marquardt metric).
+    meets the length constraints to ``precision`` (minimum-norm steps in the Marquardt metric). A pass that
+    folds a cell restarts the passes from the input with corner-turn hinges holding every cell convex.
 ``thesis``
     The seed's particle-spring release (Appendix III), see :mod:`hexframe.release`.
 """
@@ -558,7 +559,9 @@ def rationalize(
         ``solve``: when a pass misses the tolerance or the envelope — or meets them with a worst deviation
         above ``precision`` that still falls by more than 5% from feasible pass to feasible pass — run the
         schedule again from its result (re-clustering its lengths) up to this many times; the best pass is
-        returned.
+        returned. The first pass that folds a cell (self-intersecting or inverted) is followed by one from the
+        input instead, and from then on every stage holds each cell corner convex
+        (``report["convex_cells_from_pass"]``).
     tighten : bool
         ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
         surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
