@@ -139,3 +139,57 @@ def test_gram_matrix_matches_the_sparse_products():
     assert pos.size == vals.size
     with pytest.raises(ValueError, match="outside the pattern"):
         gram.positions(sp.csc_matrix(np.ones((40, 40))))
+
+
+def _grid_with_hub(k: int) -> sp.csc_matrix:
+    """A k x k grid Laplacian plus one variable coupled to every other (a shared length), SPD."""
+    lap1 = sp.diags([-np.ones(k - 1), 2.0 * np.ones(k), -np.ones(k - 1)], [-1, 0, 1])
+    lap = sp.kronsum(lap1, lap1).tocsc()
+    n = k * k
+    hub = sp.csc_matrix(np.full((1, n), 0.01))
+    return sp.bmat([[lap + 0.1 * sp.identity(n), hub.T], [hub, sp.csc_matrix([[n * 1e-3 + 1.0]])]]).tocsc()
+
+
+def test_nested_dissection_orders_a_separator_last_and_the_hub_after_it():
+    from scipy.sparse.csgraph import connected_components
+
+    from hexframe.optim import _upper, nested_dissection
+
+    k = 30
+    a = _grid_with_hub(k)
+    p = nested_dissection(_upper(a))
+    n = k * k
+    assert np.array_equal(np.sort(p), np.arange(n + 1))  # a permutation
+    assert p[-1] == n  # the dense row (coupled to every variable) comes last
+    # nested dissection: the last ~k grid vertices are the top-level separator, whose removal splits the grid
+    rest = np.setdiff1d(np.arange(n), p[-1 - 2 * k:-1])
+    grid = a[:n, :n][rest][:, rest]
+    assert connected_components(grid, directed=False)[0] >= 2
+    # the natural order's last 2k vertices (two grid rows) do not split it
+    natural = np.arange(n - 2 * k)
+    assert connected_components(a[:n, :n][natural][:, natural], directed=False)[0] == 1
+
+
+def test_reused_factorization_orders_large_cholmod_factors_by_nested_dissection(monkeypatch):
+    import hexframe.optim as optim
+
+    a = _grid_with_hub(20)
+    rhs = np.linspace(-1.0, 1.0, a.shape[0])
+    calls = []
+    real = optim.nested_dissection
+    monkeypatch.setattr(optim, "nested_dissection", lambda u: calls.append(u.shape) or real(u))
+    monkeypatch.setattr(optim, "METIS_FROM", 100)
+    up = optim._upper(a)
+    amd = optim.ReusedFactorization("cholmod")(up)
+    assert not calls  # the default ordering is CHOLMOD's own
+    reused = optim.ReusedFactorization("cholmod", ordering="auto")
+    first = reused(up)
+    assert calls == [a.shape]
+    np.testing.assert_allclose(a @ first.solve(rhs), rhs, atol=1e-10)
+    np.testing.assert_allclose(first.solve(rhs), amd.solve(rhs), atol=1e-10)
+    again = up.copy()
+    again.data *= 2.0
+    assert reused(again) is first and calls == [a.shape]  # same pattern: no new dissection
+    np.testing.assert_allclose(2.0 * (a @ first.solve(rhs)), rhs, atol=1e-10)
+    with pytest.raises(ValueError, match="ordering"):
+        optim.ReusedFactorization("cholmod", ordering="nd")

@@ -16,16 +16,22 @@ from dataclasses import dataclass, field
 
 import cvxopt
 import numpy as np
+import pymetis
 import qdldl
 import scipy.sparse as sp
 from cvxopt import cholmod
 from scipy.sparse.linalg import cg, splu
 
 __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_marquardt", "check_jacobian",
-           "stack_blocks", "DIRECT_SOLVERS", "GramMatrix", "ReusedFactorization", "ShiftedMatrix"]
+           "stack_blocks", "DIRECT_SOLVERS", "GramMatrix", "ReusedFactorization", "ShiftedMatrix",
+           "nested_dissection"]
 
 DIRECT_SOLVERS = ("auto", "ldl", "cholmod", "lu")
 CHOLMOD_FROM = 10_000  # unknowns: "auto" uses CHOLMOD from here on, qdldl's LDL^T below (see factorize)
+# unknowns from which ReusedFactorization(ordering="auto") orders CHOLMOD's factor by nested dissection; the
+# relaxation's interior-point matrix: numeric factorisation 0.125 -> 0.09 s at 19,461 unknowns (the dissection
+# 0.16 s, once), 4.2 -> 2.5 s at 198,469 (2.3 s once), no gain at 1,893
+METIS_FROM = 10_000
 
 log = logging.getLogger("hexframe")
 
@@ -127,13 +133,13 @@ class LDL:
 
     def __init__(self, a: sp.spmatrix, upper: bool = False):
         u = a if upper else _upper(a)
-        self._pattern = (u.indptr, u.indices)
+        self.pattern = (u.indptr, u.indices)  # (indptr, indices) of the upper triangle factorised
         self._solver = qdldl.Solver(u, upper=True)
 
     def refactor(self, a: sp.spmatrix, upper: bool = False) -> LDL:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
-        if _same_pattern(u, self._pattern):
+        if _same_pattern(u, self.pattern):
             self._solver.update(u, upper=True)
             return self
         return LDL(u, upper=True)
@@ -144,18 +150,41 @@ class LDL:
         return np.column_stack([self._solver.solve(np.ascontiguousarray(b[:, j])) for j in range(b.shape[1])])
 
 
-class Cholesky:
-    """Sparse Cholesky factorisation of a symmetric positive definite (n, n) matrix: CHOLMOD (supernodal, its own
-    fill-reducing ordering) through cvxopt; the same interface as :class:`LDL`. Measured on the
-    rationalisation's normal matrix: on par with :class:`LDL` at 3e3 unknowns, 2.4x faster at 3e4 and 3.4-4.5x
-    at 3e5 (1.7 s against 7.8 s per factorisation in one run, 2.4 s against 8.3 s in ``make bench``), where the
-    supernodes pay off."""
+def nested_dissection(u: sp.csc_matrix, dense: float = 10.0) -> np.ndarray:
+    """A fill-reducing ordering of the symmetric matrix whose upper triangle (or full pattern) is ``u`` (n, n):
+    METIS's multilevel nested dissection (pymetis) of its graph, with the dense rows (more than ``dense``
+    times the median number of neighbours, such as a variable every residual shares) left out of the graph
+    and ordered last. Returns (n,) int64, ``p[k]`` the row that comes k-th (CHOLMOD's ``p``)."""
+    pat = sp.csc_matrix((np.ones(u.nnz, dtype=np.int8), u.indices, u.indptr), shape=u.shape).tocsr()
+    pat = (pat + pat.T).tocsr()  # the symmetric pattern
+    pat.setdiag(0)
+    pat.eliminate_zeros()
+    degree = np.diff(pat.indptr)
+    hub = degree > dense * max(float(np.median(degree)), 1.0)
+    keep = np.flatnonzero(~hub)
+    graph = pat[keep][:, keep].tocsr() if hub.any() else pat
+    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(graph.indptr.astype(np.int64),
+                                                             graph.indices.astype(np.int64)))
+    return np.concatenate([keep[np.asarray(perm, dtype=np.int64)], np.flatnonzero(hub)])
 
-    def __init__(self, a: sp.spmatrix, upper: bool = False):
+
+class Cholesky:
+    """Sparse Cholesky factorisation of a symmetric positive definite (n, n) matrix: CHOLMOD (supernodal)
+    through cvxopt; the same interface as :class:`LDL`. The fill-reducing ordering is CHOLMOD's own (AMD), or
+    ``ordering`` (n,) int, ``ordering[k]`` the row that comes k-th (e.g. :func:`nested_dissection`). Measured
+    on the rationalisation's normal matrix: on par with :class:`LDL` at 3e3 unknowns, 2.4x faster at 3e4 and
+    3.4-4.5x at 3e5 (1.7 s against 7.8 s per factorisation in one run, 2.4 s against 8.3 s in ``make bench``),
+    where the supernodes pay off."""
+
+    def __init__(self, a: sp.spmatrix, upper: bool = False, ordering: np.ndarray | None = None):
         u = a if upper else _upper(a)
-        self._pattern = (u.indptr.copy(), u.indices.copy())
+        self.pattern = (u.indptr.copy(), u.indices.copy())  # (indptr, indices) of the upper triangle factorised
         self._matrix, self._order = self._lower(u)
-        self._factor = cholmod.symbolic(self._matrix, uplo="L")
+        if ordering is None:
+            self._factor = cholmod.symbolic(self._matrix, uplo="L")
+        else:
+            p = cvxopt.matrix(np.asarray(ordering, dtype=np.int64).tolist(), tc="i")
+            self._factor = cholmod.symbolic(self._matrix, p=p, uplo="L")
         cholmod.numeric(self._matrix, self._factor)
 
     @staticmethod
@@ -174,7 +203,7 @@ class Cholesky:
     def refactor(self, a: sp.spmatrix, upper: bool = False) -> Cholesky:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
-        if _same_pattern(u, self._pattern):
+        if _same_pattern(u, self.pattern):
             self._matrix.V = cvxopt.matrix(np.ascontiguousarray(u.data[self._order], dtype=np.float64))
             cholmod.numeric(self._matrix, self._factor)
             return self
@@ -332,21 +361,28 @@ class ShiftedMatrix:
 class ReusedFactorization:
     """The sparse factorisation one solver run keeps between steps, so that LDL^T and CHOLMOD re-use their
     analysis while the matrix keeps its pattern. ``solver``: "auto", "ldl", "cholmod" (read the upper
-    triangle, see :attr:`upper`) or "lu" (SuperLU of the full matrix, ``permc_spec`` its column ordering)."""
+    triangle, see :attr:`upper`) or "lu" (SuperLU of the full matrix, ``permc_spec`` its column ordering).
+    ``ordering`` of a CHOLMOD factor: "amd" (CHOLMOD's own) or "auto", nested dissection
+    (:func:`nested_dissection`) from ``METIS_FROM`` unknowns on — worth it where the pattern never changes
+    (the dissection costs about one factorisation), as in the interior point."""
 
-    def __init__(self, solver: str = "auto", permc_spec: str = "COLAMD"):
-        self.solver, self.permc_spec = solver, permc_spec
+    def __init__(self, solver: str = "auto", permc_spec: str = "COLAMD", ordering: str = "amd"):
+        if ordering not in ("amd", "auto"):
+            raise ValueError(f"ReusedFactorization: unknown ordering {ordering!r}")
+        self.solver, self.permc_spec, self.ordering = solver, permc_spec, ordering
         self.upper = solver in ("auto", "ldl", "cholmod")
         self.factor: LDL | Cholesky | None = None
 
     def __call__(self, a: sp.csc_matrix):
         """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
         if self.upper:
-            if self.factor is None:
-                kind = Cholesky if _resolve(self.solver, a.shape[0]) == "cholmod" else LDL
-                self.factor = kind(a, upper=True)
-            else:
+            if self.factor is not None and _same_pattern(a, self.factor.pattern):
                 self.factor = self.factor.refactor(a, upper=True)
+            elif _resolve(self.solver, a.shape[0]) != "cholmod":
+                self.factor = LDL(a, upper=True)
+            else:
+                metis = self.ordering == "auto" and a.shape[0] >= METIS_FROM
+                self.factor = Cholesky(a, upper=True, ordering=nested_dissection(a) if metis else None)
             return self.factor
         options = {"SymmetricMode": True} if self.permc_spec == "MMD_AT_PLUS_A" else {}
         return splu(a, permc_spec=self.permc_spec, options=options)
