@@ -94,6 +94,9 @@ def test_a_folded_cell_restarts_the_passes_with_convex_cells(thesis):
     inside the envelope). Measured before: seven passes, all failing so. The second pass, from the input with
     every cell corner held convex, meets the tolerance and the envelope on the surface (4.4e-10 mm)."""
     f = hf.tessellate(thesis, cells=(20, 20))
+    first = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free", restarts=0).report  # no pass after it
+    assert first["convex_cells_from_pass"] is None and not first["converged"]
+    assert first["quality"]["self_intersecting_cells"] >= 1 and first["quality"]["angle_violations"] == 0
     rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free")
     rep = rat.report
     assert rep["convex_cells_from_pass"] == 2 and rep["best_pass"] == 2

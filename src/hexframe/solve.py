@@ -559,9 +559,9 @@ def rationalize(
         ``solve``: when a pass misses the tolerance or the envelope — or meets them with a worst deviation
         above ``precision`` that still falls by more than 5% from feasible pass to feasible pass — run the
         schedule again from its result (re-clustering its lengths) up to this many times; the best pass is
-        returned. The first pass that folds a cell (self-intersecting or inverted) is followed by one from the
-        input instead, and from then on every stage holds each cell corner convex
-        (``report["convex_cells_from_pass"]``).
+        returned. The first pass that folds a cell (self-intersecting or inverted) is followed, if another
+        pass is allowed, by one from the input instead, and from then on every stage holds each cell corner
+        convex (``report["convex_cells_from_pass"]``, None if no pass did).
     tighten : bool
         ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
         surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
@@ -657,7 +657,7 @@ def rationalize(
                         break
                 last_dev = merit[2]
             folded = rep_c["quality"]["self_intersecting_cells"] + rep_c["quality"]["inverted_cells"]
-            if folded and convex_from is None:
+            if folded and convex_from is None and attempt < int(restarts):
                 # a cell folded over (node angles cannot see it: a reflex corner of 200 degrees has a node angle
                 # of 160): start again from the input, the stages now holding every cell convex
                 convex_from, current, clus_a = attempt + 1, frame, clus
