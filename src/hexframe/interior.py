@@ -13,11 +13,11 @@ once per iteration, re-using the factorisation) when the Newton decrement says t
 or when a step the line search had to cut back barely lowered the merit (a crawl along an active curved
 constraint, which the model does not see; at ``mu_min`` the run then stops).
 Every constraint is in the matrix at every iteration, so its sparsity pattern never changes and the
-factorisation's analysis is done once (for a CHOLMOD factor of 10,000 unknowns or more, with a
-nested-dissection ordering: :func:`hexframe.optim.nested_dissection`). Second derivatives are left out, of the
-residuals (sum r_i d2r_i) and of the constraints (sum z_i d2c_i), unless the caller passes a positive
-semidefinite model of the latter (``curvature``); so convergence is linear where the residuals stay large or
-an active constraint is curved.
+factorisation's analysis is done once (for a CHOLMOD factor of 10,000 unknowns or more, offered a
+nested-dissection ordering beside CHOLMOD's own: :func:`hexframe.optim.nested_dissection`). Second derivatives
+are left out, of the residuals (sum r_i d2r_i) and of the constraints (sum z_i d2c_i), unless the caller passes
+a positive semidefinite model of the latter (``curvature``); so convergence is linear where the residuals stay
+large or an active constraint is curved.
 
 Box bounds are kept as in :func:`hexframe.optim.levenberg_marquardt`: a variable on its bound with the merit
 gradient pointing outward is held, and trial points are projected onto the box.

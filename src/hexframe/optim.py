@@ -28,7 +28,7 @@ __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_
 
 DIRECT_SOLVERS = ("auto", "ldl", "cholmod", "lu")
 CHOLMOD_FROM = 10_000  # unknowns: "auto" uses CHOLMOD from here on, qdldl's LDL^T below (see factorize)
-# unknowns from which ReusedFactorization(ordering="auto") orders CHOLMOD's factor by nested dissection; the
+# unknowns from which ReusedFactorization(ordering="auto") offers CHOLMOD a nested-dissection ordering; the
 # relaxation's interior-point matrix: numeric factorisation 0.125 -> 0.09 s at 19,461 unknowns (the dissection
 # 0.16 s, once), 4.2 -> 2.5 s at 198,469 (2.3 s once), no gain at 1,893
 METIS_FROM = 10_000
@@ -170,8 +170,11 @@ def nested_dissection(u: sp.csc_matrix, dense: float = 10.0) -> np.ndarray:
 
 class Cholesky:
     """Sparse Cholesky factorisation of a symmetric positive definite (n, n) matrix: CHOLMOD (supernodal)
-    through cvxopt; the same interface as :class:`LDL`. The fill-reducing ordering is CHOLMOD's own (AMD), or
-    ``ordering`` (n,) int, ``ordering[k]`` the row that comes k-th (e.g. :func:`nested_dissection`). Measured
+    through cvxopt; the same interface as :class:`LDL`. The fill-reducing ordering is CHOLMOD's own (AMD); an
+    ``ordering`` (n,) int, ``ordering[k]`` the row that comes k-th (e.g. :func:`nested_dissection`), is offered
+    beside it, and CHOLMOD's analysis keeps whichever gives the sparser factor (its default strategy: on the
+    relaxation's interior-point matrix it kept AMD at 381 unknowns, the same iterates bit for bit, and the
+    dissection at 198,469, where the factorisation took 2.5 s instead of 4.2). Measured
     on the rationalisation's normal matrix: on par with :class:`LDL` at 3e3 unknowns, 2.4x faster at 3e4 and
     3.4-4.5x at 3e5 (1.7 s against 7.8 s per factorisation in one run, 2.4 s against 8.3 s in ``make bench``),
     where the supernodes pay off."""
@@ -362,9 +365,9 @@ class ReusedFactorization:
     """The sparse factorisation one solver run keeps between steps, so that LDL^T and CHOLMOD re-use their
     analysis while the matrix keeps its pattern. ``solver``: "auto", "ldl", "cholmod" (read the upper
     triangle, see :attr:`upper`) or "lu" (SuperLU of the full matrix, ``permc_spec`` its column ordering).
-    ``ordering`` of a CHOLMOD factor: "amd" (CHOLMOD's own) or "auto", nested dissection
-    (:func:`nested_dissection`) from ``METIS_FROM`` unknowns on — worth it where the pattern never changes
-    (the dissection costs about one factorisation), as in the interior point."""
+    ``ordering`` of a CHOLMOD factor: "amd" (CHOLMOD's own) or "auto", which from ``METIS_FROM`` unknowns on
+    also offers it a nested dissection (:func:`nested_dissection`; CHOLMOD keeps the better) — worth it where
+    the pattern never changes (the dissection costs about one factorisation), as in the interior point."""
 
     def __init__(self, solver: str = "auto", permc_spec: str = "COLAMD", ordering: str = "amd"):
         if ordering not in ("amd", "auto"):
