@@ -170,7 +170,7 @@ def test_nested_dissection_orders_a_separator_last_and_the_hub_after_it():
     assert connected_components(a[:n, :n][natural][:, natural], directed=False)[0] == 1
 
 
-def test_reused_factorization_orders_large_cholmod_factors_by_nested_dissection(monkeypatch):
+def test_reused_factorization_offers_large_cholmod_factors_a_nested_dissection(monkeypatch):
     import hexframe.optim as optim
 
     a = _grid_with_hub(20)
