@@ -48,6 +48,15 @@ def test_jacobians_match_finite_differences(thesis):
     assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * scale
 
 
+def _node_block(surface, n: int, block):
+    """``fun(z) -> (r, J)`` of one residual block ``block(x, dx)`` over the (u, v, h) of n nodes (no targets),
+    for :func:`check_jacobian`."""
+    def fun(z):
+        x, dx = st.positions(surface, z.reshape(n, 3))
+        return st.assemble([block(x, dx)], 3 * n)
+    return fun
+
+
 def test_turn_jacobian_matches_finite_differences(thesis):
     """The corner-turn hinges (convex cells), some of them active, off the surface."""
     f = hf.tessellate(thesis, cells=(3, 3))
@@ -60,11 +69,7 @@ def test_turn_jacobian_matches_finite_differences(thesis):
     terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 1, w_angle=50.0, corners=corners, axes=axes,
                      turn_min=0.85)
 
-    def fun(z):
-        u = z.reshape(n, 3)
-        x, dx = st.positions(thesis, u)
-        return st.assemble([st.turn(terms, x, dx)], 3 * n)
-
+    fun = _node_block(thesis, n, lambda x, dx: st.turn(terms, x, dx))
     z = np.column_stack([uv, rng.normal(0, 5, n)]).ravel()
     r, jac = fun(z)
     assert 0 < np.count_nonzero(r) < r.size
@@ -192,11 +197,7 @@ def test_angle_values_jacobian_matches_finite_differences(thesis):
     uv = 0.5 + 0.9 * (f.uv - 0.5) + rng.normal(0, 1e-3, (n, 2))
     terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 1)
 
-    def fun(z):
-        u = z.reshape(n, 3)
-        x, dx = st.positions(thesis, u)
-        return st.assemble([st.angle_values(terms, x, dx)], 3 * n)
-
+    fun = _node_block(thesis, n, lambda x, dx: st.angle_values(terms, x, dx))
     z = np.column_stack([uv, rng.normal(0, 5, n)]).ravel()
     theta, jac = fun(z)
     assert theta.size == terms.triples.shape[0] and np.all((theta > 0) & (theta < np.pi))
