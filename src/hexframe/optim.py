@@ -140,9 +140,13 @@ class LDL:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
         if _same_pattern(u, self.pattern):
-            self._solver.update(u, upper=True)
-            return self
+            return self.update(u)
         return LDL(u, upper=True)
+
+    def update(self, u: sp.csc_matrix) -> LDL:
+        """This factorisation, re-done for the upper triangle ``u`` of :attr:`pattern` (other values)."""
+        self._solver.update(u, upper=True)
+        return self
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         if b.ndim == 1:
@@ -207,10 +211,15 @@ class Cholesky:
         """This factorisation updated to ``a`` if the pattern matches, else a new one."""
         u = a if upper else _upper(a)
         if _same_pattern(u, self.pattern):
-            self._matrix.V = cvxopt.matrix(np.ascontiguousarray(u.data[self._order], dtype=np.float64))
-            cholmod.numeric(self._matrix, self._factor)
-            return self
+            return self.update(u)
         return Cholesky(u, upper=True)
+
+    def update(self, u: sp.csc_matrix) -> Cholesky:
+        """This factorisation, re-done for the upper triangle ``u`` of :attr:`pattern` (other values): the
+        analysis and the ordering are kept."""
+        self._matrix.V = cvxopt.matrix(np.ascontiguousarray(u.data[self._order], dtype=np.float64))
+        cholmod.numeric(self._matrix, self._factor)
+        return self
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         x = cvxopt.matrix(np.array(b, dtype=np.float64, order="F", ndmin=2).reshape(b.shape[0], -1))
@@ -380,7 +389,7 @@ class ReusedFactorization:
         """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
         if self.upper:
             if self.factor is not None and _same_pattern(a, self.factor.pattern):
-                self.factor = self.factor.refactor(a, upper=True)
+                self.factor = self.factor.update(a)
             elif _resolve(self.solver, a.shape[0]) != "cholmod":
                 self.factor = LDL(a, upper=True)
             else:
