@@ -643,8 +643,11 @@ def rationalize(
             cand = frame.with_nodes(x, uv)
             tg_c, assign_c = _compact(tg_all, assign_all)
             rep_c = _report(frame, cand, surface, tg_c, assign_c, t, angles, {})[0]
+            q = rep_c["quality"]
+            folded = q["self_intersecting_cells"] + q["inverted_cells"]
+            # infeasible first, then the count of what misses (struts, angles, folded cells), then the deviation
             merit = (not (rep_c["struts_outside_tol"] == 0 and rep_c["envelope_ok"]),
-                     rep_c["struts_outside_tol"] + rep_c["quality"]["angle_violations"], rep_c["deviation_max"])
+                     rep_c["struts_outside_tol"] + q["angle_violations"] + folded, rep_c["deviation_max"])
             if best is None or merit < best[0]:
                 best = (merit, cand, tg_c, assign_c, info, attempt)
             if not merit[0]:  # feasible: go on only while the worst deviation still falls by more than 5%
@@ -656,7 +659,6 @@ def rationalize(
                     if best[0][2] <= _TIGHTEN_ABOVE:
                         break
                 last_dev = merit[2]
-            folded = rep_c["quality"]["self_intersecting_cells"] + rep_c["quality"]["inverted_cells"]
             if folded and convex_from is None and attempt < int(restarts):
                 # a cell folded over (node angles cannot see it: a reflex corner of 200 degrees has a node angle
                 # of 160): start again from the input, the stages now holding every cell convex
