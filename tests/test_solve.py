@@ -118,6 +118,8 @@ def test_positions_offset_along_normal(thesis):
     np.testing.assert_allclose(uv, uvh[:, :2], atol=1e-7)
     np.testing.assert_allclose(dist, [3.0, 2.0], atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(dx[:, :, 2], axis=1), 1.0, atol=1e-12)
+    # the values alone are the same bits (the line searches compare them with values from the Jacobian's call)
+    assert np.array_equal(st.positions(thesis, uvh, derivatives=False)[0], x)
 
 
 # --- tiny frames with known answers ------------------------------------------------------------------------

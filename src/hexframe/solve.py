@@ -277,21 +277,25 @@ def _polish(prob: _Problem, z: np.ndarray, struts: np.ndarray, assignment: np.nd
     def hinges(x, dx, mask):
         return no_rows if repair is None else _hinge_rows(repair, x, dx, mask, slack)
 
-    def outside(r_hinge):  # envelope violation, mm
-        return 0.0 if repair is None else max(np.max(np.abs(r_hinge), initial=0.0) - repair.w_angle * slack, 0.0)
+    def outside(x):  # how far the worst angle lies outside the envelope (beyond slack past an inner bound), mm
+        if repair is None:
+            return 0.0
+        theta = angle_values(repair, x, None)[0]
+        viol = repair.w_angle * np.abs(theta - np.clip(theta, repair.angle_lo, repair.angle_hi))
+        return max(np.max(viol, initial=0.0) - repair.w_angle * slack, 0.0)
 
-    def worst_at(zz):  # the merit: worst length error, or how far an angle is outside the envelope (mm)
-        ut, tt = prob.split(zz)
-        xt, dxt = positions(prob.surface, ut)
+    def worst_at(zz):  # the merit: worst length error, or how far an angle is outside the envelope (mm); values
+        ut, tt = prob.split(zz)  # only (at 2e4 nodes the trials with derivatives took 8 of the polish's 12.5 s)
+        xt, _ = positions(prob.surface, ut, derivatives=False)
         err = np.max(np.abs(metrics.lengths(xt, struts) - tt[assignment]), initial=0.0)
-        return max(err, outside(hinges(xt, dxt, held.copy())[0]))
+        return max(err, outside(xt))
 
     for steps in range(1, max_steps + 1):
         uvh, tg = prob.split(z)
         x, dx = positions(prob.surface, uvh)
         r, rows, cols, vals = length(t1, x, dx, tg, assignment)
         ra, rowa, cola, vala = hinges(x, dx, held)
-        violation = outside(ra)
+        violation = outside(x)
         if np.max(np.abs(r)) <= 1e-2 * precision and violation == 0.0:
             return z, steps - 1
         zr = z[prob.free_idx]

@@ -45,10 +45,10 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     dx : (n, 3, 3) float, ``dx[:, :, 0] = dx/du``, ``[..., 1] = dx/dv``, ``[..., 2] = dx/dh = N``
     """
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
-    if not derivatives:
+    if not derivatives:  # the same operations as below, so the same bits as x with derivatives
         s, su, sv = surface.first_derivatives(u, v, clamp=True)
         nn = np.cross(su, sv)
-        return s + h[:, None] * nn / np.linalg.norm(nn, axis=1)[:, None], None
+        return s + h[:, None] * (nn / np.linalg.norm(nn, axis=1)[:, None]), None
     s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
     nn = np.cross(su, sv)
     ln = np.linalg.norm(nn, axis=1)[:, None]
