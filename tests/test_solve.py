@@ -119,7 +119,10 @@ def test_positions_offset_along_normal(thesis):
     np.testing.assert_allclose(dist, [3.0, 2.0], atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(dx[:, :, 2], axis=1), 1.0, atol=1e-12)
     # the values alone are the same bits (the line searches compare them with values from the Jacobian's call)
-    assert np.array_equal(st.positions(thesis, uvh, derivatives=False)[0], x)
+    (u0, u1), (v0, v1) = thesis.domain
+    rng = np.random.default_rng(4)
+    many = np.column_stack([rng.uniform(u0, u1, 2000), rng.uniform(v0, v1, 2000), rng.normal(0, 5, 2000)])
+    assert np.array_equal(st.positions(thesis, many, derivatives=False)[0], st.positions(thesis, many)[0])
 
 
 # --- tiny frames with known answers ------------------------------------------------------------------------
