@@ -193,6 +193,15 @@ def test_analytic_derivatives_match_finite_differences():
     rf, jf = tight.feasibility(x)
     assert np.count_nonzero(rf) > 0
     assert check_jacobian(tight.feasibility, x, h=1e-8) < 1e-4 * np.abs(jf).max()
+    # the lifted feasibility problem (node parameters and the shared violation t)
+    z = np.append(x[:-1], 0.3)
+    rl, jl, cl, al = tight.lifted(z)
+    assert check_jacobian(lambda w: tight.lifted(w)[:2], z, h=1e-7) < 1e-5 * np.abs(jl).max()
+    assert check_jacobian(lambda w: tight.lifted(w)[2:], z, h=1e-7) < 1e-5 * np.abs(al).max()
+    lo_l, hi_l = tight.lifted_bounds()
+    assert cl.shape == lo_l.shape == hi_l.shape
+    assert np.all(cl > lo_l) and np.all(cl < hi_l)  # t = 0.3 rad exceeds every violation of [115, 125] here
+    assert not np.all(tight.lifted(np.append(x[:-1], 0.0))[2] > lo_l)
 
 
 def test_target_length():
@@ -293,6 +302,24 @@ def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
     plain = hf.relax(frame, srf, "equalize", "free")
     assert plain.report["phases"][-1]["angles"] == "fold"
     assert plain.report["after"]["std"] > 10 * res.report["after"]["std"] + 0.5
+
+
+def test_a_start_the_hinges_cannot_pull_inside_reaches_the_envelope_by_the_lifted_phase(thesis):
+    """From the seed's D_R result the feasibility hinges stall on the fixed boundary (each Gauss-Newton step pushes
+    angles they do not see out of the envelope: 45 iterations, std 11.99 mm, envelope not met); the lifted
+    problem, every constraint in a barrier, reaches the envelope (22 iterations) and the run converges inside it
+    (std 3.33 mm). Without the lifted phase the run must end outside, so the test sees the mechanism."""
+    srf, frame = thesis
+    start = hf.relax(frame, srf, "thesis").frame
+    res = hf.relax(start, srf, "equalize", "fixed")
+    assert [p["phase"] for p in res.report["phases"][:2]] == ["feasibility", "feasibility, lifted"]
+    assert res.report["converged"] and res.report["envelope_ok"]
+    assert res.report["after"]["std"] < 3.5
+    np.testing.assert_array_equal(res.frame.uv[start.boundary], start.uv[start.boundary])
+    _on_surface(srf, res.frame)
+    hinges_only = hf.relax(start, srf, "equalize", "fixed", max_iter=40)  # all spent on the hinges
+    assert [p["phase"] for p in hinges_only.report["phases"]] == ["feasibility"]
+    assert not hinges_only.report["envelope_ok"] and not hinges_only.report["converged"]
 
 
 def test_a_crawling_interior_point_lowers_mu_instead_of_running_to_its_cap(thesis):

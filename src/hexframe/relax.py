@@ -20,7 +20,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -302,9 +302,33 @@ class _Problem:
         c = [node angles (k,), corner turns (6c,)] and dc/dx (see :meth:`constraint_bounds`)."""
         d = self._measure(x)
         r_len, j_len = self._lengths(x, d)
+        return (r_len, j_len, *self._envelope(d))
+
+    def _envelope(self, d: dict[str, Any]) -> tuple[np.ndarray, sp.csr_matrix]:
+        """c = [node angles (k,), corner turns (6c,)] and dc/dx from a :meth:`_measure` dict."""
         g_ang = env.chain_to_uv(d["g_ang"], self.tri_angle, d["su"], d["sv"])
-        jac = self.envelope_jac(np.concatenate([g_ang, d["g_turn"]]))
-        return r_len, j_len, np.concatenate([d["theta"], d["turn"]]), jac
+        return np.concatenate([d["theta"], d["turn"]]), self.envelope_jac(np.concatenate([g_ang, d["g_turn"]]))
+
+    def lifted(self, z: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix, np.ndarray, sp.csr_matrix]:
+        """The feasibility problem as an interior point's phase one: z = (the node parameters, t), the envelope
+        widened by t on both sides (c + t >= lower bounds, c - t <= upper bounds; radians for angles, a sine for
+        corner turns) and one residual ``scale (t + margin)``, so that t falls towards -margin: every angle
+        margin inside. Any start is strictly inside once t exceeds its worst violation. Returns r, J, c, A as
+        :meth:`constrained` (bounds: :meth:`lifted_bounds`)."""
+        nodes, t = z[:-1], float(z[-1])
+        x = nodes if self.target is not None else np.append(nodes, self.scale)  # the common length: unused
+        c, a = self._envelope(self._measure(x))
+        a = a[:, : nodes.size]
+        ones = sp.csr_matrix(np.ones((c.size, 1)))
+        jac_c = sp.vstack([sp.hstack([a, ones]), sp.hstack([a, -ones])], format="csr")
+        jac_r = sp.csr_matrix(([self.scale], ([0], [z.size - 1])), shape=(1, z.size))
+        return np.array([self.scale * (t + self.margin)]), jac_r, np.concatenate([c + t, c - t]), jac_c
+
+    def lifted_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of :meth:`lifted`'s c (its first half bounded below, its second above)."""
+        c_lo, c_hi = self.constraint_bounds()
+        return (np.concatenate([c_lo, np.full(c_lo.size, -np.inf)]),
+                np.concatenate([np.full(c_hi.size, np.inf), c_hi]))
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of :meth:`constrained`'s c: angles in [lo, hi], corner turns above 0."""
@@ -436,6 +460,20 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         record(res, "equalize", None)
         return res
 
+    def run_lifted() -> None:
+        # from the start, t its worst violation plus the margin (every slack then at least the margin)
+        nodes = x_start if target is not None else x_start[:-1]
+        c, _ = prob._envelope(prob._measure(x_start))
+        c_lo, c_hi = prob.constraint_bounds()
+        t0 = max(float(np.max(c_lo - c)), float(np.max(c - c_hi)), 0.0) + prob.margin
+        settings = IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2,
+                              mu_min=_MU_MIN * prob.scale**2, tol=_IP_TOL, solver=direct)
+        res = interior_point(prob.lifted, np.append(nodes, t0), *prob.lifted_bounds(),
+                             lower=np.append(lower[: nodes.size], -np.inf),
+                             upper=np.append(upper[: nodes.size], np.inf), settings=settings,
+                             callback=progress(total))
+        record(replace(res, x=np.concatenate([res.x[:-1], x_start[nodes.size:]])), "feasibility, lifted", None)
+
     # 1. feasibility: pull every angle and corner inside the envelope (nothing else), unless already there
     feasible = prob.strictly_inside(x)
     if not feasible:
@@ -444,6 +482,12 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # last 5-8 of the thesis case's 17-20 feasibility iterations)
         run(prob.feasibility, 0.5 * (0.5 * prob.scale * prob.margin) ** 2, "feasibility", None,
             phase_ftol=min(ftol, _FEASIBILITY_FTOL))
+        feasible = prob.strictly_inside(x)
+    if not feasible and total < limit:
+        # the hinges see only the angles outside, so a Gauss-Newton step pushes others out and the LM stalls
+        # where many angles sit near the envelope's edge (a relaxed frame, nudged: 233 of 508 angles still
+        # outside); the lifted problem holds every constraint in a barrier from the start
+        run_lifted()
         feasible = prob.strictly_inside(x)
     if not feasible:
         reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
