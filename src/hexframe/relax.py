@@ -46,6 +46,9 @@ _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are so
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
 _PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
 _FEASIBILITY_FTOL = 1e-6  # the feasibility phase's stall test (ftol 1e-3 stopped it short on hex 30 x 15 free)
+# iterations at most of the feasibility hinges before the lifted phase takes over (the thesis case needs 11-15;
+# from a nudged slide result they once crawled through all 300 of the budget, still outside)
+_FEASIBILITY_ITER = 100
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 # barrier parameter of the interior-point phase, first and last, times the squared mean strut length (so
 # 1.0 and 1e-8 mm^2 on the thesis case)
@@ -481,7 +484,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # and each corner turn above sin(margin) - margin / 2 > 0 (polishing the hinges to round-off took the
         # last 5-8 of the thesis case's 17-20 feasibility iterations)
         run(prob.feasibility, 0.5 * (0.5 * prob.scale * prob.margin) ** 2, "feasibility", None,
-            phase_ftol=min(ftol, _FEASIBILITY_FTOL))
+            _FEASIBILITY_ITER, phase_ftol=min(ftol, _FEASIBILITY_FTOL))
         feasible = prob.strictly_inside(x)
     if not feasible and total < limit:
         # the hinges see only the angles outside, so a Gauss-Newton step pushes others out and the LM stalls
