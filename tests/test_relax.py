@@ -313,6 +313,7 @@ def test_a_start_the_hinges_cannot_pull_inside_reaches_the_envelope_by_the_lifte
     start = hf.relax(frame, srf, "thesis").frame
     res = hf.relax(start, srf, "equalize", "fixed")
     assert [p["phase"] for p in res.report["phases"][:2]] == ["feasibility", "feasibility, lifted"]
+    assert res.report["phases"][1]["violation"] < 0.0  # every constraint inside, with room to spare
     assert res.report["converged"] and res.report["envelope_ok"]
     assert res.report["after"]["std"] < 3.5
     np.testing.assert_array_equal(res.frame.uv[start.boundary], start.uv[start.boundary])

@@ -476,6 +476,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
                              upper=np.append(upper[: nodes.size], np.inf), settings=settings,
                              callback=progress(total))
         record(replace(res, x=np.concatenate([res.x[:-1], x_start[nodes.size:]])), "feasibility, lifted", None)
+        phases[-1]["violation"] = float(res.x[-1])  # t at its end: radians of angle (a sine of corner turn)
 
     # 1. feasibility: pull every angle and corner inside the envelope (nothing else), unless already there
     feasible = prob.strictly_inside(x)
@@ -493,7 +494,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         run_lifted()
         feasible = prob.strictly_inside(x)
     if not feasible:
-        reason, converged = "could not reach the quality envelope (feasibility phase stalled)", False
+        reason, converged = "could not reach the quality envelope (the feasibility phases stalled)", False
     else:
         # 2. warm starts: from the start, equal lengths under an exterior envelope penalty of rising weight (it
         # may end slightly outside); then 0.9 of the way to the furthest point towards it on the segment from the
