@@ -9,9 +9,10 @@ Two methods:
 ``equalize``
     A bounded Levenberg-Marquardt least-squares fit of every strut length to one common length (a free
     variable, or the user's ``target_length``) over the parameters of every movable node, with the quality
-    envelope (node angles, convex and non-inverted cells, nodes inside the domain): a feasibility phase and an
-    exterior-penalty warm start reach it, a primal-dual interior point (:mod:`hexframe.interior`) then holds it
-    as constraints while the lengths are equalised, bounds keep the domain.
+    envelope (node angles, convex and non-inverted cells, nodes inside the domain): a feasibility phase (hinges,
+    and where they stall a lifted interior-point phase one) and an exterior-penalty warm start reach it, a
+    primal-dual interior point (:mod:`hexframe.interior`) then holds it as constraints while the lengths are
+    equalised, bounds keep the domain.
 """
 
 from __future__ import annotations
@@ -453,13 +454,15 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
                                                        cost_target=cost_target,
                                                        solver=solver, cg_rtol=_CG_RTOL)), label, weight)
 
+    def ip_settings() -> IPSettings:  # the rest of the budget; mu in the squared mean length
+        return IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2, mu_min=_MU_MIN * prob.scale**2,
+                          tol=_IP_TOL, solver=direct)
+
     def run_interior() -> LMResult:
         # mu0 is capped by the cost per slack inside interior_point: an already even frame (a regular grid on a
         # plane) is left where it is
-        settings = IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2,
-                              mu_min=_MU_MIN * prob.scale**2, tol=_IP_TOL, solver=direct)
         res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
-                             settings=settings, callback=progress(total))
+                             settings=ip_settings(), callback=progress(total))
         record(res, "equalize", None)
         return res
 
@@ -469,11 +472,9 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         c, _ = prob._envelope(prob._measure(x_start))
         c_lo, c_hi = prob.constraint_bounds()
         t0 = max(float(np.max(c_lo - c)), float(np.max(c - c_hi)), 0.0) + prob.margin
-        settings = IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2,
-                              mu_min=_MU_MIN * prob.scale**2, tol=_IP_TOL, solver=direct)
         res = interior_point(prob.lifted, np.append(nodes, t0), *prob.lifted_bounds(),
                              lower=np.append(lower[: nodes.size], -np.inf),
-                             upper=np.append(upper[: nodes.size], np.inf), settings=settings,
+                             upper=np.append(upper[: nodes.size], np.inf), settings=ip_settings(),
                              callback=progress(total))
         record(replace(res, x=np.concatenate([res.x[:-1], x_start[nodes.size:]])), "feasibility, lifted", None)
         phases[-1]["violation"] = float(res.x[-1])  # t at its end: radians of angle (a sine of corner turn)
