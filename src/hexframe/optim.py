@@ -411,19 +411,22 @@ class _NormalEquations:
     def __init__(self, jac: sp.csr_matrix, r: np.ndarray, free: np.ndarray, diag: np.ndarray, cfg: LMSettings,
                  factors: ReusedFactorization):
         n = jac.shape[1]
-        jf = jac[:, free]
+        jf = jac if free.size == n else jac[:, free]  # free is ascending: all free is every column in order
         self.n, self.free, self.cfg, self.factors = n, free, cfg, factors
         self.d = diag[free]
         self.eps = 1e-15 * (1.0 + self.d.max(initial=0.0))
-        normal = (jf.T @ jf).tocsc()
         self.g = -(jf.T @ r)
         self.nt = int(np.sum(free >= n - cfg.dense_tail)) if cfg.dense_tail and cfg.solver != "cg" else 0
-        self.ns = free.size - self.nt  # free is ascending: the tail variables come last
-        if self.nt:
-            a = normal.tocsr()
-            self.a12 = a[:self.ns, self.ns:].toarray()
-            self.a22 = a[self.ns:, self.ns:].toarray()
-            normal = a[:self.ns, :self.ns].tocsc()
+        self.ns = ns = free.size - self.nt  # free is ascending: the tail variables come last
+        if self.nt:  # the blocks of J_f^T J_f by themselves: the dense tail's rows never enter the sparse product
+            js, jt = jf[:, :ns], jf[:, ns:]
+            normal = (js.T @ js).tocsc()
+            # C order, as the slices of the whole product were: the dense Schur products' round-off depends on
+            # the layout (Fortran order changed the K = 3 slide run from 124 iterations to 293)
+            self.a12 = np.ascontiguousarray((js.T @ jt).toarray())
+            self.a22 = np.ascontiguousarray((jt.T @ jt).toarray())
+        else:
+            normal = (jf.T @ jf).tocsc()
         self.sparse = ShiftedMatrix(normal, upper=factors.upper)
 
     def solve(self, lam: float) -> np.ndarray:
