@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
+import pytest
 
 from hexframe import envelope as env
 
@@ -54,24 +54,55 @@ def test_signed_angle_gradients_match_finite_differences():
             np.testing.assert_allclose(grad[:, slot, d], fd, atol=1e-6)
 
 
-def test_jacobian_pattern_equals_the_general_assembly():
-    """The fixed-pattern assembly gives the same matrix as ``assemble`` over every row, with held parameters
-    (column -1) left out and an extra column shared by every row."""
-    rng = np.random.default_rng(3)
+def _pattern_case(seed: int):
+    """Random rows of three nodes, a column map with held parameters (-1) and gradients."""
+    rng = np.random.default_rng(seed)
     n, k = 12, 20
     nodes = np.stack([rng.choice(n, 3, replace=False) for _ in range(k)])
     column = np.arange(2 * n).reshape(n, 2)
     column[rng.random((n, 2)) < 0.3] = -1
     keep = column >= 0
     column[keep] = np.arange(int(keep.sum()))
-    n_cols = int(keep.sum()) + 1
-    grad = rng.normal(size=(k, 3, 2))
-    extra = rng.normal(size=k)
+    return rng, nodes, column, int(keep.sum()) + 1, rng.normal(size=(k, 3, 2))
+
+
+def _dense_jacobian(nodes, grad, column, n_cols):
+    """The Jacobian entry by entry: row i, the column of node nodes[i, j]'s parameter p gets grad[i, j, p]."""
+    out = np.zeros((nodes.shape[0], n_cols))
+    for i, row in enumerate(nodes):
+        for j, node in enumerate(row):
+            for p in range(2):
+                if column[node, p] >= 0:
+                    out[i, column[node, p]] += grad[i, j, p]
+    return out
+
+
+def test_jacobian_pattern_equals_the_entry_by_entry_jacobian():
+    """The fixed-pattern assembly gives the Jacobian entry by entry, with held parameters (column -1) left out
+    and an extra column shared by every row."""
+    rng, nodes, column, n_cols, grad = _pattern_case(3)
+    extra = rng.normal(size=nodes.shape[0])
     fast = env.JacobianPattern(nodes, column, n_cols, extra_col=n_cols - 1)(grad, extra)
-    slow = env.assemble(np.arange(k), nodes, grad, column, k, n_cols)
-    slow = slow + sp.csr_matrix((extra, (np.arange(k), np.full(k, n_cols - 1))), shape=(k, n_cols))
-    np.testing.assert_array_equal(fast.toarray(), slow.toarray())
+    slow = _dense_jacobian(nodes, grad, column, n_cols)
+    slow[:, n_cols - 1] += extra
+    np.testing.assert_array_equal(fast.toarray(), slow)
     assert fast.has_sorted_indices
+
+
+def test_jacobian_pattern_selects_rows():
+    """``select`` fills only the chosen rows, as the whole pattern would; none, all, and an extra column
+    (refused)."""
+    _, nodes, column, n_cols, grad = _pattern_case(4)
+    pattern = env.JacobianPattern(nodes, column, n_cols)
+    full = _dense_jacobian(nodes, grad, column, n_cols)
+    for rows in (np.array([0, 3, 4, 11, 19]), np.arange(0), np.arange(nodes.shape[0])):
+        got = pattern.select(rows, grad[rows])
+        want = np.zeros_like(full)
+        want[rows] = full[rows]
+        np.testing.assert_array_equal(got.toarray(), want)
+        assert got.has_sorted_indices and got.shape == full.shape
+    with pytest.raises(ValueError, match="extra column"):
+        env.JacobianPattern(nodes, column, n_cols, extra_col=n_cols - 1).select(np.array([1]), grad[[1]])
 
 
 def test_turn_windings_tell_a_folded_cell_from_a_simple_one():

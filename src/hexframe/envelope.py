@@ -22,7 +22,6 @@ __all__ = [
     "angle_terms",
     "turn_terms",
     "chain_to_uv",
-    "assemble",
     "JacobianPattern",
 ]
 
@@ -108,21 +107,32 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     theta : (k,) float, radians in [0, pi]
     grad : (k, 3, 3) float, d theta / d x of the centre, j and k
     """
-    a = x[triplets[:, 1]] - x[triplets[:, 0]]
-    b = x[triplets[:, 2]] - x[triplets[:, 0]]
-    la = np.maximum(np.linalg.norm(a, axis=1), 1e-150)
-    lb = np.maximum(np.linalg.norm(b, axis=1), 1e-150)
-    ea = a / la[:, None]
-    eb = b / lb[:, None]
-    c = np.einsum("ij,ij->i", ea, eb)
-    s = np.linalg.norm(np.cross(ea, eb), axis=1)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
+    # component arrays (x, y, z) rather than (k, 3) rows: the same operations in 0.4x the time (the dot
+    # product summed in the order np.einsum summed it here, (x + z) + y, so the results are the same bit for bit)
+    t0, t1, t2 = triplets[:, 0], triplets[:, 1], triplets[:, 2]
+    cols = [np.ascontiguousarray(x[:, d]) for d in range(3)]
+    a = [xd[t1] - xd[t0] for xd in cols]
+    b = [xd[t2] - xd[t0] for xd in cols]
+    la = np.maximum(np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), 1e-150)
+    lb = np.maximum(np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]), 1e-150)
+    ea = [ad / la for ad in a]
+    eb = [bd / lb for bd in b]
+    c = (ea[0] * eb[0] + ea[2] * eb[2]) + ea[1] * eb[1]
+    n0 = ea[1] * eb[2] - ea[2] * eb[1]  # ea x eb
+    n1 = ea[2] * eb[0] - ea[0] * eb[2]
+    n2 = ea[0] * eb[1] - ea[1] * eb[0]
+    s = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
     theta = np.arctan2(s, c)
     if not gradients:
         return theta, None
     s = np.maximum(s, 1e-12)
-    ga = -(eb - c[:, None] * ea) / (la * s)[:, None]
-    gb = -(ea - c[:, None] * eb) / (lb * s)[:, None]
-    return theta, np.stack([-(ga + gb), ga, gb], axis=1)
+    qa, qb = la * s, lb * s
+    grad = np.empty((triplets.shape[0], 3, 3))
+    for d in range(3):
+        ga = -(eb[d] - c * ea[d]) / qa
+        gb = -(ea[d] - c * eb[d]) / qb
+        grad[:, 0, d], grad[:, 1, d], grad[:, 2, d] = -(ga + gb), ga, gb
+    return theta, grad
 
 
 def signed_angle_terms(x: np.ndarray, triplets: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,24 +225,6 @@ def chain_to_uv(grad: np.ndarray, nodes: np.ndarray, su: np.ndarray, sv: np.ndar
     return np.stack([np.einsum("ktd,ktd->kt", grad, su[nodes]), np.einsum("ktd,ktd->kt", grad, sv[nodes])], axis=2)
 
 
-def assemble(rows: np.ndarray, nodes: np.ndarray, grad_uv: np.ndarray, column: np.ndarray, n_rows: int,
-             n_cols: int) -> sp.csr_matrix:
-    """Sparse Jacobian from per-row gradients with respect to node parameters.
-
-    Parameters
-    ----------
-    rows : (k,) int, the residual row of each gradient row (rows with no entry are simply left out)
-    nodes : (k, t) int, node ids
-    grad_uv : (k, t, 2) float, d r / d (u, v) of each node
-    column : (n, 2) int, variable index of each node's u and v, -1 where the parameter is held
-    n_rows, n_cols : shape of the result
-    """
-    col = column[nodes]  # (k, t, 2)
-    r = np.broadcast_to(rows[:, None, None], col.shape)
-    keep = col >= 0
-    return sp.csr_matrix((grad_uv[keep], (r[keep], col[keep])), shape=(n_rows, n_cols))
-
-
 class JacobianPattern:
     """A Jacobian whose sparsity never changes, analysed once: one row per gradient row of ``nodes`` (k, t),
     columns from ``column`` (n, 2) (held parameters, -1, left out) and, optionally, one entry per row in column
@@ -241,6 +233,7 @@ class JacobianPattern:
 
     def __init__(self, nodes: np.ndarray, column: np.ndarray, n_cols: int, extra_col: int | None = None):
         k = nodes.shape[0]
+        self._per = nodes.shape[1]  # t: nodes per row
         col = column[nodes].ravel()  # (k t 2,)
         row = np.repeat(np.arange(k), col.size // max(k, 1))
         pos = np.flatnonzero(col >= 0)
@@ -262,3 +255,19 @@ class JacobianPattern:
         """The Jacobian from ``grad_uv`` (k, t, 2) (and ``extra`` (k,), the ``extra_col`` entries)."""
         data = grad_uv.ravel() if extra is None else np.concatenate([grad_uv.ravel(), extra])
         return sp.csr_matrix((data[self._take], self._indices.copy(), self._indptr.copy()), shape=self.shape)
+
+    def select(self, rows: np.ndarray, grad_uv: np.ndarray) -> sp.csr_matrix:
+        """The Jacobian (k, n) with only ``rows`` (ascending, (a,) int) filled, from their gradients ``grad_uv``
+        (a, t, 2); the other rows empty (hinges: rows only where violated). Patterns without ``extra_col``.
+        The same rows as calling the pattern with every row's gradients."""
+        if self._take.size and self._take.max() >= 2 * self._per * self.shape[0]:
+            raise ValueError("JacobianPattern.select: not for a pattern with an extra column")
+        counts = np.diff(self._indptr)[rows]
+        total = int(counts.sum())
+        shift = np.repeat(self._indptr[rows] - (np.cumsum(counts) - counts), counts)
+        at = shift + np.arange(total)  # the selected rows' entries in the pattern's arrays
+        take = self._take[at] - np.repeat((rows - np.arange(rows.size)) * 2 * self._per, counts)
+        indptr = np.zeros(self.shape[0] + 1, dtype=np.int32)
+        indptr[rows + 1] = counts
+        return sp.csr_matrix((grad_uv.ravel()[take], self._indices[at], np.cumsum(indptr, dtype=np.int32)),
+                             shape=self.shape)

@@ -253,14 +253,6 @@ class _Problem:
         return {"uv": uv, "su": su, "sv": sv, "length": length, "g_len": g_len, "theta": theta, "g_ang": g_ang,
                 "turn": turn, "g_turn": g_turn}
 
-    def _angle_jac(self, rows, dr, d, n_rows):
-        tri = self.tri_angle[rows]
-        g = env.chain_to_uv(d["g_ang"][rows], tri, d["su"], d["sv"]) * dr[:, None, None]
-        return env.assemble(rows, tri, g, self.column, n_rows, self.n_var)
-
-    def _turn_jac(self, rows, dr, d, n_rows):
-        g = d["g_turn"][rows] * dr[:, None, None]
-        return env.assemble(rows, self.tri_turn[rows], g, self.column, n_rows, self.n_var)
 
     def feasibility(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges pulling every angle into [lo + margin, hi - margin] and every corner turn above sin(margin)."""
@@ -273,11 +265,13 @@ class _Problem:
         lo, hi, tmin = self.lo + margin, self.hi - margin, math.sin(margin)
         r_ang = weight * (np.maximum(lo - theta, 0.0) + np.maximum(theta - hi, 0.0))
         act = np.flatnonzero((theta < lo) | (theta > hi))
-        j_ang = self._angle_jac(act, np.where(theta[act] < lo, -weight, weight), d, theta.size)
+        g_ang = env.chain_to_uv(d["g_ang"][act], self.tri_angle[act], d["su"], d["sv"])
+        g_ang *= np.where(theta[act] < lo, -weight, weight)[:, None, None]
         r_turn = weight * np.maximum(tmin - turn, 0.0)
         bad = np.flatnonzero(turn < tmin)
-        j_turn = self._turn_jac(bad, np.full(bad.size, -weight), d, turn.size)
-        return np.concatenate([r_ang, r_turn]), sp.vstack([j_ang, j_turn], format="csr")
+        g_turn = d["g_turn"][bad] * -weight
+        rows = np.concatenate([act, theta.size + bad])
+        return np.concatenate([r_ang, r_turn]), self.envelope_jac.select(rows, np.concatenate([g_ang, g_turn]))
 
     def _lengths(self, x: np.ndarray, d: dict[str, Any]) -> tuple[np.ndarray, sp.csr_matrix]:
         """Length residuals (relative to the free common length, or minus the target) and their Jacobian."""
