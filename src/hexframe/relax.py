@@ -222,7 +222,7 @@ class _Problem:
         return uv
 
     def _measure(self, x: np.ndarray, exterior: str | None = None) -> dict[str, Any]:
-        """Lengths, node angles and corner turns at ``x`` with their gradients.
+        """Positions, node angles and corner turns at ``x`` with their gradients (lengths: :meth:`_lengths`).
 
         ``exterior``: how the exterior phases (feasibility, warm start), which may leave the envelope, measure
         node angles. ``"fold"``: a sector found reflex (its struts turn the other way about the normal Su x Sv) measures
@@ -237,7 +237,6 @@ class _Problem:
         """
         uv = self.uv(x)
         s, su, sv = self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)
-        length, g_len = env.strut_terms(s, self.struts)
         if exterior == "signed":
             theta, g_ang = env.signed_angle_terms(s, self.tri_angle, self.axis)
         else:
@@ -250,7 +249,7 @@ class _Problem:
             theta = np.where(reflex, 2.0 * np.pi - theta, theta)
             g_ang = np.where(reflex[:, None, None], -g_ang, g_ang)
         turn, g_turn = env.turn_terms(uv, self.tri_turn)
-        return {"uv": uv, "su": su, "sv": sv, "length": length, "g_len": g_len, "theta": theta, "g_ang": g_ang,
+        return {"uv": uv, "s": s, "su": su, "sv": sv, "theta": theta, "g_ang": g_ang,
                 "turn": turn, "g_turn": g_turn}
 
 
@@ -275,15 +274,14 @@ class _Problem:
 
     def _lengths(self, x: np.ndarray, d: dict[str, Any]) -> tuple[np.ndarray, sp.csr_matrix]:
         """Length residuals (relative to the free common length, or minus the target) and their Jacobian."""
-        length = d["length"]
+        length, g_len = env.strut_terms(d["s"], self.struts)
         if self.target is None:
             mu = float(x[-1])
             r_len = self.scale * (length / mu - 1.0)
-            g_len = d["g_len"] * (self.scale / mu)
+            g_len = g_len * (self.scale / mu)
         else:
             mu = self.target
             r_len = length - mu
-            g_len = d["g_len"]
         g_uv = env.chain_to_uv(g_len, self.struts, d["su"], d["sv"])
         return r_len, self.length_jac(g_uv, None if self.target is not None else -self.scale * length / mu**2)
 
@@ -339,7 +337,7 @@ class _Problem:
         d = self._measure(x)
         mu = float(x[-1]) if self.target is None else self.target
         return {
-            "length": float(np.max(np.abs(d["length"] - mu), initial=0.0)),
+            "length": float(np.max(np.abs(env.strut_terms(d["s"], self.struts)[0] - mu), initial=0.0)),
             "angle_slack_low_deg": float(np.degrees(np.min(d["theta"] - self.lo, initial=np.pi))),
             "angle_slack_high_deg": float(np.degrees(np.min(self.hi - d["theta"], initial=np.pi))),
             "corner_turn_min": float(np.min(d["turn"], initial=1.0)),
@@ -351,12 +349,18 @@ class _Problem:
         where the turn's sine, a constraint, is 0). Values only: the bisection of
         :func:`_furthest_inside` calls this 30 times, and at 1e5 nodes a call took 0.27 s with the gradients,
         0.15 s without (the same values, so the same results)."""
+        theta, turn = self.envelope_values(x)
         uv = self.uv(x)
-        s = self.surface.evaluate(uv[:, 0], uv[:, 1], clamp=True)
-        theta, _ = env.angle_terms(s, self.tri_angle, gradients=False)
-        turn, _ = env.turn_terms(uv, self.tri_turn, gradients=False)
         simple = np.abs(env.turn_windings(uv, self.tri_turn) - 1.0) < 0.5  # convex corners, yet folded: wound twice
         return bool(np.all(theta > self.lo) and np.all(theta < self.hi) and np.all(turn > 0.0) and np.all(simple))
+
+    def envelope_values(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Node angles (k,) and corner-turn sines (6c,) at ``x``, without gradients (the same values as
+        :meth:`_measure`'s)."""
+        uv = self.uv(x)
+        s = self.surface.evaluate(uv[:, 0], uv[:, 1], clamp=True)
+        return (env.angle_terms(s, self.tri_angle, gradients=False)[0],
+                env.turn_terms(uv, self.tri_turn, gradients=False)[0])
 
 
 def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | None, margin: float) -> _Problem:
@@ -463,7 +467,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     def run_lifted() -> None:
         # from the start, t its worst violation plus the margin (every slack then at least the margin)
         nodes = x_start if target is not None else x_start[:-1]
-        c, _ = prob._envelope(prob._measure(x_start))
+        c = np.concatenate(prob.envelope_values(x_start))
         c_lo, c_hi = prob.constraint_bounds()
         t0 = max(float(np.max(c_lo - c)), float(np.max(c - c_hi)), 0.0) + prob.margin
         res = interior_point(prob.lifted, np.append(nodes, t0), *prob.lifted_bounds(),
