@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -109,6 +110,33 @@ def test_a_folded_cell_restarts_the_passes_with_convex_cells(thesis):
     assert rep["quality"]["ok"] and rep["quality"]["self_intersecting_cells"] == 0
     assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3
     assert rat.targets.size == 1
+
+
+def _nudged(frame, surface, share: float, seed: int):
+    """``frame`` with its interior nodes moved on the surface by Gaussian noise of ``share`` of the domain."""
+    (u0, u1), (v0, v1) = surface.domain
+    uv, inner = np.array(frame.uv), ~np.asarray(frame.boundary)
+    noise = np.random.default_rng(seed).normal(size=(int(inner.sum()), 2)) * share * np.array([u1 - u0, v1 - v0])
+    uv[inner] = np.clip(uv[inner] + noise, [u0, v0], [u1, v1])
+    return dataclasses.replace(frame, uv=uv, nodes=surface.evaluate(uv[:, 0], uv[:, 1]))
+
+
+def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input(thesis, seed_frame):
+    """The seed grid nudged by 0.1 % of the domain (seed 1), K = 3, sliding boundary: the input is outside the
+    envelope (as the seed grid is) and the first pass misses. Measured before: seven passes, each from the last,
+    all missing (one angle outside the envelope). The second pass starts from the input relaxed on the surface
+    and meets the tolerance and the envelope on the surface."""
+    g = _nudged(seed_frame, thesis, 0.001, 1)
+    assert not hf.metrics.quality(g, thesis)["ok"]
+    rat = hf.rationalize(g, thesis, lengths=3, tol=0.1, boundary="slide")
+    rep = rat.report
+    assert rep["relaxed_start"]["from_pass"] == 2 and rep["relaxed_start"]["envelope_ok"]
+    assert rep["best_pass"] == 2 and rat.converged, rep["reason"]
+    assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3 and rep["quality"]["ok"]
+    # from an input inside the envelope a missed pass is followed by one from its own result, as before
+    relaxed = hf.relax(seed_frame, thesis, "equalize", "slide").frame
+    short = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="slide", max_iter=10, restarts=1).report
+    assert not short["converged"] and short["passes"] == 2 and short["relaxed_start"] is None
 
 
 def test_positions_offset_along_normal(thesis):

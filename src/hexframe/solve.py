@@ -35,7 +35,7 @@ from .errors import SettingsError
 from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt
-from .relax import held_parameters
+from .relax import held_parameters, relax
 from .solve_terms import (
     Terms,
     angle,
@@ -457,6 +457,20 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     return x, uvh[:, :2].copy(), tg.copy(), info
 
 
+def _relaxed_input(frame: Frame, surface, boundary: str, angles: tuple[float, float], max_iter: int, next_pass: int,
+                   callback) -> tuple[Frame | None, dict]:
+    """The input relaxed on the surface for a restart (:func:`hexframe.relax`, ``equalize``, ``max_iter``
+    iterations at most): the relaxed frame, or None where it misses the envelope, and a record for the report
+    (the pass it starts, None if missed; its iterations and seconds)."""
+    rel = relax(frame, surface, "equalize", boundary, angles=angles, max_iter=max_iter,
+                callback=None if callback is None else (
+                    lambda it, cost: callback({"stage": "relaxed start", "iteration": it, "cost": cost})))
+    ok = rel.report["envelope_ok"]
+    record = {"from_pass": next_pass if ok else None, "iterations": rel.report["iterations"], "envelope_ok": ok,
+              "seconds": rel.report["seconds"]}
+    return (rel.frame if ok else None), record
+
+
 def _compact(targets: np.ndarray, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Drop empty classes and sort targets ascending, renumbering the assignment."""
     used = np.unique(assignment)
@@ -546,7 +560,8 @@ def rationalize(
         ``solve``: Levenberg-Marquardt iterations over all stages of one pass (default 250); ``thesis``: sweeps
         (default 20000).
     callback : callable, optional
-        Called with a progress dict (stage, iteration, cost) after every iteration.
+        Called with a progress dict (stage, iteration, cost) after every iteration; stage is the schedule's
+        stage index, or "relaxed start" in the relaxation of a restart (see ``restarts``).
     precision : float
         ``solve``: the polish drives every ``|L - t|`` below ``precision`` (default 1e-4, surface units).
     margin : float
@@ -563,8 +578,13 @@ def rationalize(
         ``solve``: when a pass misses the tolerance or the envelope — or meets them with a worst deviation
         above ``precision`` that still falls by more than 5% from feasible pass to feasible pass — run the
         schedule again from its result (re-clustering its lengths) up to this many times; the best pass is
-        returned. The first pass that folds a cell (self-intersecting or inverted) is followed, if another
-        pass is allowed, by one from the input instead, and from then on every stage holds each cell corner
+        returned. The first pass that misses from an input outside the quality envelope is followed, if
+        another pass is allowed, by one from the input relaxed on the surface (:func:`hexframe.relax`,
+        ``equalize``, the same boundary and angles, one pass's iteration budget) where that relaxation meets
+        the envelope (``report["relaxed_start"]``: the pass it starts, None if it missed the envelope, and its
+        iterations, which ``report["iterations"]`` counts too; None if no relaxation ran). The
+        first pass that folds a cell (self-intersecting or inverted) is followed, if another pass is allowed,
+        by one from the input (or its relaxation) instead, and from then on every stage holds each cell corner
         convex (``report["convex_cells_from_pass"]``, None if no pass did).
     tighten : bool
         ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
@@ -612,6 +632,9 @@ def rationalize(
     else:
         current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
         convex_from = None  # the pass from which the stages hold every cell convex
+        origin, clus_origin = frame, clus  # where restarts from the input start, and its clustering
+        relaxed, input_checked = None, False  # the relaxed restart's record; whether a missed pass considered it
+        budget = 250 if max_iter is None else int(max_iter)
         tightened, tightened_pass = {"ran": False}, None
 
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
@@ -639,7 +662,7 @@ def rationalize(
         for attempt in range(int(restarts) + 1):
             x, uv, tg_all, assign_all, info = _solve(
                 current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
-                margin=margin, precision=precision, max_iter=250 if max_iter is None else int(max_iter),
+                margin=margin, precision=precision, max_iter=budget,
                 reassign=reassign, schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule),
                 convex=convex_from is not None, callback=callback)
             total_iters += info["iterations"]
@@ -663,10 +686,24 @@ def rationalize(
                     if best[0][2] <= _TIGHTEN_ABOVE:
                         break
                 last_dev = merit[2]
+            if merit[0] and not input_checked and attempt < int(restarts):
+                # the first pass to miss: from an input outside the envelope, start again from the input relaxed
+                # on the surface (lengths equal, the envelope met), as hexframe run does
+                input_checked = True
+                if not metrics.quality(frame, surface, angles)["ok"]:
+                    start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, attempt + 2, callback)
+                    total_iters += relaxed["iterations"]
+                    if start is not None:
+                        origin = current = start
+                        clus_origin = clus_a = _initial_clustering(metrics.strut_lengths(start), lengths, t, cluster,
+                                                                   targets, pins, stuck)
+                        if folded and convex_from is None:
+                            convex_from = attempt + 1
+                        continue
             if folded and convex_from is None and attempt < int(restarts):
                 # a cell folded over (node angles cannot see it: a reflex corner of 200 degrees has a node angle
                 # of 160): start again from the input, the stages now holding every cell convex
-                convex_from, current, clus_a = attempt + 1, frame, clus
+                convex_from, current, clus_a = attempt + 1, origin, clus_origin
                 continue
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
             current = cand
@@ -681,6 +718,7 @@ def rationalize(
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "convex_cells_from_pass": None if convex_from is None else convex_from + 1,
+                 "relaxed_start": relaxed,
                  "immovable_struts": int(stuck.sum()),
                  "immovable_targets": cover_count(lens0[stuck], t),
                  "pinned_targets": [float(p) for p in pins]}
