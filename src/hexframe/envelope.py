@@ -233,7 +233,7 @@ class JacobianPattern:
 
     def __init__(self, nodes: np.ndarray, column: np.ndarray, n_cols: int, extra_col: int | None = None):
         k = nodes.shape[0]
-        self._per = nodes.shape[1]  # t: nodes per row
+        self._per, self._extra = nodes.shape[1], extra_col is not None  # t: nodes per row
         col = column[nodes].ravel()  # (k t 2,)
         row = np.repeat(np.arange(k), col.size // max(k, 1))
         pos = np.flatnonzero(col >= 0)
@@ -260,7 +260,7 @@ class JacobianPattern:
         """The Jacobian (k, n) with only ``rows`` (ascending, (a,) int) filled, from their gradients ``grad_uv``
         (a, t, 2); the other rows empty (hinges: rows only where violated). Patterns without ``extra_col``.
         The same rows as calling the pattern with every row's gradients."""
-        if self._take.size and self._take.max() >= 2 * self._per * self.shape[0]:
+        if self._extra:
             raise ValueError("JacobianPattern.select: not for a pattern with an extra column")
         counts = np.diff(self._indptr)[rows]
         total = int(counts.sum())

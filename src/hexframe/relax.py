@@ -252,7 +252,6 @@ class _Problem:
         return {"uv": uv, "s": s, "su": su, "sv": sv, "theta": theta, "g_ang": g_ang,
                 "turn": turn, "g_turn": g_turn}
 
-
     def feasibility(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
         """Hinges pulling every angle into [lo + margin, hi - margin] and every corner turn above sin(margin)."""
         return self._hinges(self._measure(x, "fold"), self.scale, self.margin)
