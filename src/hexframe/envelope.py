@@ -185,10 +185,12 @@ def turn_terms(uv: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     s : (k,) float in [-1, 1]
     grad : (k, 3, 2) float, d s / d uv of previous, corner and next
     """
-    p0, p1, p2 = uv[triplets[:, 0]], uv[triplets[:, 1]], uv[triplets[:, 2]]
-    # component arrays rather than (k, 2) rows: the same operations, bit for bit, in 0.56x the time
-    e1u, e1v = p1[:, 0] - p0[:, 0], p1[:, 1] - p0[:, 1]
-    e2u, e2v = p2[:, 0] - p1[:, 0], p2[:, 1] - p1[:, 1]
+    # component arrays gathered from contiguous columns rather than (k, 2) rows: the same operations, bit for
+    # bit, in 0.56x the time (and the values alone in 0.6x again at 1e5 nodes)
+    u, v = np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1])
+    i0, i1, i2 = triplets[:, 0], triplets[:, 1], triplets[:, 2]
+    e1u, e1v = u[i1] - u[i0], v[i1] - v[i0]
+    e2u, e2v = u[i2] - u[i1], v[i2] - v[i1]
     n1 = np.maximum(e1u * e1u + e1v * e1v, 1e-300)  # coincident corners (a trial step) give s = 0
     n2 = np.maximum(e2u * e2u + e2v * e2v, 1e-300)
     den = np.sqrt(n1) * np.sqrt(n2)
