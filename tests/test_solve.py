@@ -100,10 +100,11 @@ def test_a_folded_cell_restarts_the_passes_with_convex_cells(thesis):
     inside the envelope). Measured before: seven passes, all failing so. The second pass, from the input with
     every cell corner held convex, meets the tolerance and the envelope on the surface (4.4e-10 mm)."""
     f = hf.tessellate(thesis, cells=(20, 20))
-    first = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free", restarts=0).report  # no pass after it
+    # from the grid itself (by default K = 1 free starts from the relaxation: see the test below)
+    first = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free", restarts=0, relaxed_start=False).report
     assert first["convex_cells_from_pass"] is None and not first["converged"]
     assert first["quality"]["self_intersecting_cells"] >= 1 and first["quality"]["angle_violations"] == 0
-    rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free")
+    rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free", relaxed_start=False)
     rep = rat.report
     assert rep["convex_cells_from_pass"] == 2 and rep["best_pass"] == 2
     assert rat.converged, rep["reason"]
@@ -137,6 +138,24 @@ def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input
     relaxed = hf.relax(seed_frame, thesis, "equalize", "slide").frame
     short = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="slide", max_iter=10, restarts=1).report
     assert not short["converged"] and short["passes"] == 2 and short["relaxed_start"] is None
+
+
+def test_one_length_with_a_free_boundary_starts_from_the_relaxation(thesis):
+    """K = 1, free boundary, hex 20 x 20 cells: the relaxation's own problem, so the first pass starts from the
+    input relaxed (one length already, on the surface) and meets the tolerance in that pass. Measured before:
+    the first pass from the grid folded a cell and the second, holding cells convex, took 481 iterations in all
+    (12.2 s against 1.7 s). A frame already at one length is not relaxed again; a held target is the
+    relaxation's target length."""
+    f = hf.tessellate(thesis, cells=(20, 20))
+    rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free")
+    rep = rat.report
+    assert rep["relaxed_start"]["from_pass"] == 1 and rep["passes"] == 1 and rat.converged, rep["reason"]
+    assert rep["max_length_error"] <= 1e-3 and rep["deviation_max"] < 1e-3 and rep["convex_cells_from_pass"] is None
+    again = hf.rationalize(rat.frame, thesis, lengths=1, tol=0.1, boundary="free").report
+    assert again["relaxed_start"] is None and again["converged"]
+    held = hf.rationalize(f, thesis, targets=[rat.targets[0] + 1.0], fix_targets=True, tol=0.1, boundary="free")
+    assert held.report["relaxed_start"]["from_pass"] == 1 and held.converged, held.report["reason"]
+    np.testing.assert_allclose(held.targets, [rat.targets[0] + 1.0])
 
 
 def test_positions_offset_along_normal(thesis):
@@ -264,9 +283,10 @@ def test_tighten_damps_the_variables_no_residual_touches(thesis):
     """The seed grid at num = 30, K = 1, free boundary: the tightening's residuals are the nodes' offsets from
     the surface, so the Levenberg damping on J^T J's diagonal left the nodes' (u, v) and the target undamped,
     and the line search cut every step ~100-fold: 300 iterations for 2.57 mm. Damped by the constraints'
-    diagonal there, it reaches the surface (9e-11 mm, measured) in 123, right after the first pass."""
+    diagonal there, it reaches the surface (9e-11 mm, measured) in 123, right after the first pass (from the grid
+    itself: from its relaxation, the default for one length and a free boundary, no tightening is needed)."""
     f = hf.tessellate(thesis, layout="thesis", num=30)
-    rep = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free").report
+    rep = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free", relaxed_start=False).report
     assert rep["tighten"]["ran"] and rep["tighten"]["adopted"] and rep["tighten"]["iterations"] < 200
     assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3 and rep["quality"]["ok"]
 
@@ -420,7 +440,8 @@ def test_thesis_method_needs_seed_grid(thesis):
 
 @pytest.mark.parametrize("kwargs", [dict(lengths=0), dict(lengths=-1), dict(lengths=2.5), dict(tol=-0.1),
                                     dict(tol=0), dict(method="magic"), dict(cluster="median"),
-                                    dict(boundary="loose"), dict(angles=(170, 60)), dict(targets=[10.0, -1.0])])
+                                    dict(boundary="loose"), dict(angles=(170, 60)), dict(targets=[10.0, -1.0]),
+                                    dict(relaxed_start="yes")])
 def test_bad_settings_raise(thesis, kwargs):
     f = hf.tessellate(thesis, cells=(2, 2))
     with pytest.raises(hf.SettingsError):

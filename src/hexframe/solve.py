@@ -458,11 +458,11 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
 
 
 def _relaxed_input(frame: Frame, surface, boundary: str, angles: tuple[float, float], max_iter: int, next_pass: int,
-                   callback) -> tuple[Frame | None, dict]:
-    """The input relaxed on the surface for a restart (:func:`hexframe.relax`, ``equalize``, ``max_iter``
-    iterations at most): the relaxed frame, or None where it misses the envelope, and a record for the report
-    (the pass it starts, None if missed; its iterations and seconds)."""
-    rel = relax(frame, surface, "equalize", boundary, angles=angles, max_iter=max_iter,
+                   callback, target_length: float | None = None) -> tuple[Frame | None, dict]:
+    """The input relaxed on the surface for a pass to start from (:func:`hexframe.relax`, ``equalize``,
+    ``max_iter`` iterations at most): the relaxed frame, or None where it misses the envelope, and a record for
+    the report (the pass it starts, None if missed; its iterations and seconds)."""
+    rel = relax(frame, surface, "equalize", boundary, angles=angles, max_iter=max_iter, target_length=target_length,
                 callback=None if callback is None else (
                     lambda it, cost: callback({"stage": "relaxed start", "iteration": it, "cost": cost})))
     ok = rel.report["envelope_ok"]
@@ -534,6 +534,7 @@ def rationalize(
     schedule=None,
     restarts: int = 6,
     tighten: bool = True,
+    relaxed_start: bool | None = None,
 ) -> Rationalization:
     """Bring every strut of ``frame`` to one of K standard lengths, keeping the nodes near ``surface``.
 
@@ -586,6 +587,9 @@ def rationalize(
         first pass that folds a cell (self-intersecting or inverted) is followed, if another pass is allowed,
         by one from the input (or its relaxation) instead, and from then on every stage holds each cell corner
         convex (``report["convex_cells_from_pass"]``, None if no pass did).
+        With one length (K = 1, or one given target) and a free boundary — the relaxation's own problem, equal
+        lengths on the surface — the first pass already starts from the input relaxed (with ``target_length``
+        the target if it is held), unless the input's lengths span at most ``2 tol``. See ``relaxed_start``.
     tighten : bool
         ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
         surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
@@ -594,6 +598,11 @@ def rationalize(
         if it brings every node within 1e-3) and, if a later pass is better, on the best one. Kept when it
         lowers the worst deviation; ``report["tighten"]`` says what it did (``after_pass``: which pass). The
         lengths then sit anywhere within the tolerance, not at the targets exactly.
+    relaxed_start : bool, optional
+        ``solve``: None (the default) relaxes the input where ``restarts`` says (one length with a free boundary,
+        and after a first pass missed from outside the envelope); True starts the first pass from the input
+        relaxed, whatever K and the boundary (from the input itself where the relaxation misses the envelope);
+        False never relaxes (every pass starts from the input or from the last pass).
 
     Returns
     -------
@@ -607,6 +616,8 @@ def rationalize(
     """
     t_start = time.perf_counter()
     t = _check_settings(frame, lengths, tol, boundary, method, cluster, targets, angles, precision)
+    if relaxed_start not in (None, True, False):
+        raise SettingsError(f"relaxed_start: expected None, True or False, got {relaxed_start!r}")
     lens0 = metrics.strut_lengths(frame)
     stuck = immovable_struts(frame, surface, boundary) if method == "solve" else np.zeros(lens0.size, dtype=bool)
     pins = _pins(lens0[stuck], lengths, t, cluster, targets)
@@ -633,9 +644,21 @@ def rationalize(
         current, clus_a, best, last_dev, total_iters = frame, clus, None, None, 0
         convex_from = None  # the pass from which the stages hold every cell convex
         origin, clus_origin = frame, clus  # where restarts from the input start, and its clustering
-        relaxed, input_checked = None, False  # the relaxed restart's record; whether a missed pass considered it
+        # the relaxation's record; whether a relaxed start was considered (False: never one)
+        relaxed, input_checked = None, relaxed_start is False
         budget = 250 if max_iter is None else int(max_iter)
         tightened, tightened_pass = {"ran": False}, None
+        one = np.size(targets) == 1 if targets is not None else lengths == 1 and cluster != "cover"
+        if relaxed_start or (relaxed_start is None and one and boundary == "free" and np.ptp(lens0) > 2.0 * t):
+            # one length with a free boundary is the relaxation's own problem (equal lengths on the surface),
+            # which it solves where it reaches the envelope: the passes start from it
+            given = float(np.ravel(targets)[0]) if targets is not None and fix_targets else None
+            start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, 1, callback, given)
+            total_iters, input_checked = relaxed["iterations"], True
+            if start is not None:
+                origin = current = start
+                clus_origin = clus_a = _initial_clustering(metrics.strut_lengths(start), lengths, t, cluster,
+                                                           targets, pins, stuck)
 
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
