@@ -562,7 +562,7 @@ def rationalize(
         (default 20000).
     callback : callable, optional
         Called with a progress dict (stage, iteration, cost) after every iteration; stage is the schedule's
-        stage index, or "relaxed start" in the relaxation of a restart (see ``restarts``).
+        stage index, or "relaxed start" in a relaxation of the input (see ``relaxed_start``).
     precision : float
         ``solve``: the polish drives every ``|L - t|`` below ``precision`` (default 1e-4, surface units).
     margin : float
@@ -649,16 +649,18 @@ def rationalize(
         budget = 250 if max_iter is None else int(max_iter)
         tightened, tightened_pass = {"ran": False}, None
         one = np.size(targets) == 1 if targets is not None else lengths == 1 and cluster != "cover"
+
+        def clustered(start: Frame) -> tuple[Frame, Clustering]:  # a relaxed start and its starting targets
+            return start, _initial_clustering(metrics.strut_lengths(start), lengths, t, cluster, targets, pins, stuck)
+
         if relaxed_start or (relaxed_start is None and one and boundary == "free" and np.ptp(lens0) > 2.0 * t):
             # one length with a free boundary is the relaxation's own problem (equal lengths on the surface),
             # which it solves where it reaches the envelope: the passes start from it
-            given = float(np.ravel(targets)[0]) if targets is not None and fix_targets else None
+            given = float(np.ravel(targets)[0]) if one and targets is not None and fix_targets else None
             start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, 1, callback, given)
             total_iters, input_checked = relaxed["iterations"], True
             if start is not None:
-                origin = current = start
-                clus_origin = clus_a = _initial_clustering(metrics.strut_lengths(start), lengths, t, cluster,
-                                                           targets, pins, stuck)
+                current, clus_a = origin, clus_origin = clustered(start)
 
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
@@ -717,9 +719,7 @@ def rationalize(
                     start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, attempt + 2, callback)
                     total_iters += relaxed["iterations"]
                     if start is not None:
-                        origin = current = start
-                        clus_origin = clus_a = _initial_clustering(metrics.strut_lengths(start), lengths, t, cluster,
-                                                                   targets, pins, stuck)
+                        current, clus_a = origin, clus_origin = clustered(start)
                         if folded and convex_from is None:
                             convex_from = attempt + 1
                         continue
