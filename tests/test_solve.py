@@ -158,6 +158,18 @@ def test_one_length_with_a_free_boundary_starts_from_the_relaxation(thesis):
     np.testing.assert_allclose(held.targets, [rat.targets[0] + 1.0])
 
 
+def test_relaxed_start_true_relaxes_first_for_any_k(thesis):
+    """``relaxed_start=True``: the first pass starts from the input relaxed whatever K and the boundary (the seed
+    grid at num = 30, K = 3 slide: measured 1.95 s against 2.84 s from the grid); the default leaves this input
+    (its first pass succeeds) as it is."""
+    f = hf.tessellate(thesis, layout="thesis", num=30)
+    rat = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide", relaxed_start=True)
+    rep = rat.report
+    assert rep["relaxed_start"]["from_pass"] == 1 and rat.converged, rep["reason"]
+    assert rep["iterations"] > rep["relaxed_start"]["iterations"] > 0
+    assert hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide").report["relaxed_start"] is None
+
+
 def test_positions_offset_along_normal(thesis):
     uvh = np.array([[0.4, 0.6, 3.0], [0.5, 0.5, -2.0]])
     x, dx = st.positions(thesis, uvh)
