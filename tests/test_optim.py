@@ -58,8 +58,12 @@ def test_bounds_hold():
 
 
 
-@pytest.mark.parametrize("kind", [LDL, Cholesky])
-def test_refactor_reuses_the_analysis_for_the_same_pattern(kind):
+@pytest.mark.parametrize("solver, kind", [("ldl", LDL), ("cholmod", Cholesky)])
+def test_reused_factorization_updates_for_the_same_pattern(solver, kind):
+    """ReusedFactorization keeps one factor and re-does only its numbers while the pattern stays (the same
+    object, updated in place), and analyses anew for another pattern."""
+    from hexframe.optim import ReusedFactorization, _upper
+
     rng = np.random.default_rng(0)
 
     def spd(seed):
@@ -68,13 +72,15 @@ def test_refactor_reuses_the_analysis_for_the_same_pattern(kind):
 
     a, b = spd(1), spd(2)
     rhs = rng.normal(size=120)
-    first = kind(a)
+    factors = ReusedFactorization(solver)
+    first = factors(_upper(a))
+    assert isinstance(first, kind)
     scaled = a.copy()
     scaled.data *= rng.uniform(0.5, 1.5, scaled.nnz)
     same = (scaled + scaled.T + 3.0 * sp.identity(120)).tocsc()  # a's pattern, other values (not a multiple)
-    assert first.refactor(same) is first  # same pattern: updated in place
-    other = first.refactor(b)  # another pattern: a new analysis
-    assert other is not first
+    assert factors(_upper(same)) is first  # same pattern: updated in place
+    other = factors(_upper(b))  # another pattern: a new analysis
+    assert other is not first and isinstance(other, kind)
     np.testing.assert_allclose(same @ first.solve(rhs), rhs, atol=1e-12)
     np.testing.assert_allclose(b @ other.solve(np.column_stack([rhs, 2 * rhs])), np.column_stack([rhs, 2 * rhs]),
                                atol=1e-12)

@@ -126,22 +126,15 @@ def _same_pattern(u: sp.csc_matrix, pattern: tuple[np.ndarray, np.ndarray]) -> b
 
 class LDL:
     """Sparse LDL^T factorisation of a symmetric positive definite (n, n) matrix (qdldl, AMD ordering);
-    ``solve(b)`` takes b (n,) or (n, k). ``refactor(a)`` re-uses the ordering and symbolic analysis when ``a``
-    has the same upper-triangle pattern (qdldl's ``update``, 0.4x the cost of a fresh factorisation on the
-    thesis case). ``a`` may be the full matrix or, with ``upper=True``, its upper triangle as from
-    :func:`_upper`."""
+    ``solve(b)`` takes b (n,) or (n, k). ``update(u)`` re-uses the ordering and symbolic analysis for an upper
+    triangle ``u`` of the same :attr:`pattern` (qdldl's ``update``, 0.4x the cost of a fresh factorisation on the
+    thesis case; :class:`ReusedFactorization` decides). ``a`` may be the full matrix or, with ``upper=True``, its
+    upper triangle as from :func:`_upper`."""
 
     def __init__(self, a: sp.spmatrix, upper: bool = False):
         u = a if upper else _upper(a)
         self.pattern = (u.indptr, u.indices)  # (indptr, indices) of the upper triangle factorised
         self._solver = qdldl.Solver(u, upper=True)
-
-    def refactor(self, a: sp.spmatrix, upper: bool = False) -> LDL:
-        """This factorisation updated to ``a`` if the pattern matches, else a new one."""
-        u = a if upper else _upper(a)
-        if _same_pattern(u, self.pattern):
-            return self.update(u)
-        return LDL(u, upper=True)
 
     def update(self, u: sp.csc_matrix) -> LDL:
         """This factorisation, re-done for the upper triangle ``u`` of :attr:`pattern` (other values)."""
@@ -206,13 +199,6 @@ class Cholesky:
         values = cvxopt.matrix(np.ascontiguousarray(u.data[order], dtype=np.float64))
         return cvxopt.spmatrix(values, cvxopt.matrix(low.indices.astype(np.int64)), cvxopt.matrix(col),
                                low.shape), order
-
-    def refactor(self, a: sp.spmatrix, upper: bool = False) -> Cholesky:
-        """This factorisation updated to ``a`` if the pattern matches, else a new one."""
-        u = a if upper else _upper(a)
-        if _same_pattern(u, self.pattern):
-            return self.update(u)
-        return Cholesky(u, upper=True)
 
     def update(self, u: sp.csc_matrix) -> Cholesky:
         """This factorisation, re-done for the upper triangle ``u`` of :attr:`pattern` (other values): the
