@@ -21,8 +21,10 @@ from hexframe.solve_terms import Terms, angle_triples
 
 def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None:
     t0 = time.perf_counter()
+    # the LM passes' speed from the grid: no relaxed start (a free boundary's default; relax's benchmarks time
+    # the relaxation), no restarts, no tightening (see _tightening)
     rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="free", max_iter=max_iter,
-                         restarts=0, tighten=False)  # the LM passes' speed; see _tightening
+                         restarts=0, tighten=False, relaxed_start=False)
     t = time.perf_counter() - t0
     rep = rat.report
     ref = (f"{rep['iterations']} LM iterations + {rep['polish_steps']} polish, converged={rep['converged']}, "

@@ -47,10 +47,8 @@ def test_run_writes_every_output_and_reports(tmp_path, capsys):
     assert stderr == ("" if s["ok"] else f"hexframe: warning: {'; '.join(s['flags'])}\n")
     assert s["settings"]["layout"] == "thesis" and s["settings"]["num"] == 12
     assert s["settings"]["relax"] == "equalize" and s["settings"]["boundary"] == "slide"
-    # K = 3 asked; targets the solver returned equal are reported merged (the num = 12 slide relaxation already
-    # gives one length, std 8e-7 mm, so two of the three targets coincide)
-    assert 1 <= len(s["rationalized"]["lengths"]) <= 3
-    assert len(s["rationalized"]["lengths"]) + s["rationalized"]["merged_targets"] == 3
+    # K = 3 asked; the num = 12 slide relaxation already gives one length (std 8e-7 mm), which needs one target
+    assert len(s["rationalized"]["lengths"]) == 1 and s["rationalized"]["merged_targets"] == 0
 
 
 def test_json_summary_on_stdout(tmp_path, capsys):

@@ -99,8 +99,8 @@ def test_summary_keys(result, out):
     for key in ("lengths", "counts", "max_length_error", "within_tolerance", "deviation_mean", "deviation_max",
                 "node_angle_min", "node_angle_max", "inverted_cells", "converged"):
         assert key in r
-    # K = 3 asked; the num = 12 relaxation is already one length, so the solver's three targets merge into one
-    assert len(r["lengths"]) == len(r["counts"]) == 3 - r["merged_targets"] and sum(r["counts"]) == s["struts"]
+    # K = 3 asked; the num = 12 relaxation is already one length, so the solver clusters it into one target
+    assert len(r["lengths"]) == len(r["counts"]) == 1 and r["merged_targets"] == 0 and sum(r["counts"]) == s["struts"]
     assert s["hexframe"] == hf.__version__
     assert s["ok"] == (r["within_tolerance"] == 1.0 and r["envelope_ok"])
     assert bool(s["flags"]) == (not s["ok"])

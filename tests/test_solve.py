@@ -140,19 +140,24 @@ def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input
     assert not short["converged"] and short["passes"] == 2 and short["relaxed_start"] is None
 
 
-def test_one_length_with_a_free_boundary_starts_from_the_relaxation(thesis):
-    """K = 1, free boundary, hex 20 x 20 cells: the relaxation's own problem, so the first pass starts from the
-    input relaxed (one length already, on the surface) and meets the tolerance in that pass. Measured before:
-    the first pass from the grid folded a cell and the second, holding cells convex, took 481 iterations in all
-    (12.2 s against 1.7 s). A frame already at one length is not relaxed again; a held target is the
-    relaxation's target length."""
+def test_a_free_boundary_starts_from_the_relaxation(thesis):
+    """Free boundary, hex 20 x 20 cells: a free relaxation makes every length equal on the surface, so the first
+    pass starts from the input relaxed and meets the tolerance there with one length, for K = 1 as for K = 3 or
+    ``cover`` (measured before: K = 1 folded a cell from the grid and took 481 iterations, 12.2 s against 1.7 s;
+    K = 3 ended with three targets, 1.9 s). A frame already at one length is not relaxed again and gets one
+    target whatever K; a held target is the relaxation's target length."""
     f = hf.tessellate(thesis, cells=(20, 20))
     rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free")
     rep = rat.report
     assert rep["relaxed_start"]["from_pass"] == 1 and rep["passes"] == 1 and rat.converged, rep["reason"]
     assert rep["max_length_error"] <= 1e-3 and rep["deviation_max"] < 1e-3 and rep["convex_cells_from_pass"] is None
-    again = hf.rationalize(rat.frame, thesis, lengths=1, tol=0.1, boundary="free").report
-    assert again["relaxed_start"] is None and again["converged"]
+    for kw in (dict(lengths=3), dict(cluster="cover")):
+        many = hf.rationalize(f, thesis, tol=0.1, boundary="free", **kw)
+        assert many.report["relaxed_start"]["from_pass"] == 1 and many.converged, (kw, many.report["reason"])
+        assert many.targets.size == 1 and many.report["deviation_max"] < 1e-3, kw
+    for boundary in ("free", "slide"):
+        again = hf.rationalize(rat.frame, thesis, lengths=3, tol=0.1, boundary=boundary)
+        assert again.report["relaxed_start"] is None and again.converged and again.targets.size == 1, boundary
     held = hf.rationalize(f, thesis, targets=[rat.targets[0] + 1.0], fix_targets=True, tol=0.1, boundary="free")
     assert held.report["relaxed_start"]["from_pass"] == 1 and held.converged, held.report["reason"]
     np.testing.assert_allclose(held.targets, [rat.targets[0] + 1.0])

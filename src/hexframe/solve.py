@@ -145,13 +145,25 @@ def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targe
     return t
 
 
+def _fewest(lengths0: np.ndarray, lengths, tol: float, cluster_method: str, targets, pins: np.ndarray):
+    """K for clustering ``lengths0``, or fewer where they already fit fewer targets within ``tol``: the ``pins``
+    and the cover count of the lengths no pin puts within ``tol`` (an even frame asked for K = 3 gets the one
+    length it needs, not three coinciding ones). K itself with given targets or ``cover``."""
+    if targets is not None or cluster_method == "cover":
+        return lengths
+    rest = lengths0[np.abs(lengths0[:, None] - pins[None, :]).min(axis=1) > tol] if pins.size else lengths0
+    return min(int(lengths), pins.size + cover_count(rest, tol))
+
+
 def _initial_clustering(lengths0, lengths, tol, cluster_method, targets, pins=None, stuck=None) -> Clustering:
     """The starting targets (ascending) and assignment: clustered (the ``pins``, and the lengths of the struts
     that are not ``stuck`` clustered into the remaining targets), or the given ``targets``."""
     pinned = pins is not None and pins.size > 0
     if targets is None and not pinned:
         return cluster(lengths0, None if cluster_method == "cover" else int(lengths), cluster_method, tol)
-    if targets is None:
+    if targets is None and int(lengths) == pins.size:  # the pins put every length within tol
+        tg, method = np.sort(pins), "pinned"
+    elif targets is None:
         rest = cluster(lengths0[~stuck], int(lengths) - pins.size, cluster_method, tol)
         tg, method = np.sort(np.concatenate([pins, rest.targets])), f"{rest.method} + pinned"
     else:
@@ -543,7 +555,8 @@ def rationalize(
     frame : Frame, nodes on (or near) the surface
     surface : NurbsSurface
     lengths : int
-        K, the number of standard lengths (ignored with ``cluster="cover"`` or given ``targets``).
+        K, the number of standard lengths (ignored with ``cluster="cover"`` or given ``targets``): at most K —
+        fewer where the lengths of a pass's start already fit fewer targets within ``tol``.
     tol : float
         Every strut must end within ``tol`` of its target (surface units; default 0.1 mm).
     boundary : {"fixed", "slide", "free"}
@@ -587,9 +600,10 @@ def rationalize(
         first pass that folds a cell (self-intersecting or inverted) is followed, if another pass is allowed,
         by one from the input (or its relaxation) instead, and from then on every stage holds each cell corner
         convex (``report["convex_cells_from_pass"]``, None if no pass did).
-        With one length (K = 1, or one given target) and a free boundary — the relaxation's own problem, equal
-        lengths on the surface — the first pass already starts from the input relaxed (with ``target_length``
-        the target if it is held), unless the input's lengths span at most ``2 tol``. See ``relaxed_start``.
+        With a free boundary (clustered targets, or one given target) the first pass already starts from the
+        input relaxed — a free relaxation makes every length equal on the surface, which one target fits —
+        (with ``target_length`` the target if it is held), unless the input's lengths already fit K targets
+        (one for ``cover`` or a given target) within ``tol``. See ``relaxed_start``.
     tighten : bool
         ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
         surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
@@ -599,8 +613,8 @@ def rationalize(
         lowers the worst deviation; ``report["tighten"]`` says what it did (``after_pass``: which pass). The
         lengths then sit anywhere within the tolerance, not at the targets exactly.
     relaxed_start : bool, optional
-        ``solve``: None (the default) relaxes the input where ``restarts`` says (one length with a free boundary,
-        and after a first pass missed from outside the envelope); True starts the first pass from the input
+        ``solve``: None (the default) relaxes the input where ``restarts`` says (a free boundary, and after a
+        first pass missed from outside the envelope); True starts the first pass from the input
         relaxed, whatever K and the boundary (from the input itself where the relaxation misses the envelope);
         False never relaxes (every pass starts from the input or from the last pass).
 
@@ -621,7 +635,8 @@ def rationalize(
     lens0 = metrics.strut_lengths(frame)
     stuck = immovable_struts(frame, surface, boundary) if method == "solve" else np.zeros(lens0.size, dtype=bool)
     pins = _pins(lens0[stuck], lengths, t, cluster, targets)
-    clus = _initial_clustering(lens0, lengths, t, cluster, targets, pins, stuck)
+    k0 = _fewest(lens0, lengths, t, cluster, targets, pins) if method == "solve" else lengths
+    clus = _initial_clustering(lens0, k0, t, cluster, targets, pins, stuck)
     if method == "thesis":
         from .release import release
 
@@ -649,13 +664,18 @@ def rationalize(
         budget = 250 if max_iter is None else int(max_iter)
         tightened, tightened_pass = {"ran": False}, None
         one = np.size(targets) == 1 if targets is not None else lengths == 1 and cluster != "cover"
+        # the fewest targets the input could need: K; 1 for one given target or for cover; None for given ones
+        asked = 1 if one or (targets is None and cluster == "cover") else (lengths if targets is None else None)
 
         def clustered(start: Frame) -> tuple[Frame, Clustering]:  # a relaxed start and its starting targets
-            return start, _initial_clustering(metrics.strut_lengths(start), lengths, t, cluster, targets, pins, stuck)
+            lens_s = metrics.strut_lengths(start)
+            return start, _initial_clustering(lens_s, _fewest(lens_s, lengths, t, cluster, targets, pins), t,
+                                              cluster, targets, pins, stuck)
 
-        if relaxed_start or (relaxed_start is None and one and boundary == "free" and np.ptp(lens0) > 2.0 * t):
-            # one length with a free boundary is the relaxation's own problem (equal lengths on the surface),
-            # which it solves where it reaches the envelope: the passes start from it
+        free_first = boundary == "free" and asked is not None and cover_count(lens0, t) > asked
+        if relaxed_start or (relaxed_start is None and free_first):
+            # a free boundary: the relaxation makes every length equal on the surface where it reaches the
+            # envelope, which one target fits (and so K): the passes start from it
             given = float(np.ravel(targets)[0]) if one and targets is not None and fix_targets else None
             start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, 1, callback, given)
             total_iters, input_checked = relaxed["iterations"], True
@@ -732,7 +752,8 @@ def rationalize(
             current = cand
             lens_c = metrics.strut_lengths(cand)
             if targets is None:
-                clus_a = _initial_clustering(lens_c, lengths, t, cluster, None, pins, stuck)
+                clus_a = _initial_clustering(lens_c, _fewest(lens_c, lengths, t, cluster, None, pins), t, cluster,
+                                             None, pins, stuck)
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
         if tighten and not best[0][0] and best[0][2] > _TIGHTEN_ABOVE and best[5] != tightened_pass:
