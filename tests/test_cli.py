@@ -49,6 +49,7 @@ def test_run_writes_every_output_and_reports(tmp_path, capsys):
     assert s["settings"]["relax"] == "equalize" and s["settings"]["boundary"] == "slide"
     # K = 3 asked; the num = 12 slide relaxation already gives one length (std 8e-7 mm), which needs one target
     assert len(s["rationalized"]["lengths"]) == 1 and s["rationalized"]["merged_targets"] == 0
+    assert "strut lengths (K=1)" in stdout and "(3 asked: the frame needs fewer)" in stdout
 
 
 def test_json_summary_on_stdout(tmp_path, capsys):

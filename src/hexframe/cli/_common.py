@@ -128,6 +128,9 @@ def closing_table(summary: dict, folder) -> str:
         classes += f", ... ({len(r['lengths'])} classes: see cutlist.csv)"
     if r.get("merged_targets"):
         classes += f" ({r['merged_targets']} equal target(s) merged)"
+    asked = summary["settings"].get("lengths")
+    if isinstance(asked, int) and asked > len(r["lengths"]) + r.get("merged_targets", 0):
+        classes += f" ({asked} asked: the frame needs fewer)"
     rows = [
         ("surface", f"{summary['surface']['name']} ({summary['surface']['source_units']}"
                     + (f", scaled x{summary['surface']['scale_to_mm']:g} to mm)" if summary['surface']['scale_to_mm']
