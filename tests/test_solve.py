@@ -163,6 +163,22 @@ def test_a_free_boundary_starts_from_the_relaxation(thesis):
     np.testing.assert_allclose(held.targets, [rat.targets[0] + 1.0])
 
 
+def test_a_free_relaxation_that_does_not_fit_leaves_the_passes_to_the_input(thesis):
+    """Cut to 5 iterations the free relaxation meets the envelope but its lengths need 222 targets, so the pass
+    starts from the input, exactly as without a relaxed start (measured on hex 50 x 97, K = 3: passes from
+    such a relaxation ended 1.94 mm off the targets, from the input 0.84 mm). ``relaxed_start=True`` uses it."""
+    f = hf.tessellate(thesis, cells=(20, 20))
+    kw = dict(lengths=1, tol=0.1, boundary="free", max_iter=5, restarts=0)
+    rat = hf.rationalize(f, thesis, **kw)
+    rec = rat.report["relaxed_start"]
+    assert rec["from_pass"] is None and rec["envelope_ok"] and rec["lengths_needed"] > 1 and rec["iterations"] == 5
+    direct = hf.rationalize(f, thesis, relaxed_start=False, **kw)
+    np.testing.assert_array_equal(rat.frame.nodes, direct.frame.nodes)
+    assert rat.report["iterations"] == direct.report["iterations"] + 5
+    forced = hf.rationalize(f, thesis, relaxed_start=True, **kw).report["relaxed_start"]
+    assert forced["from_pass"] == 1 and forced["lengths_needed"] == rec["lengths_needed"]
+
+
 def test_relaxed_start_true_relaxes_first_for_any_k(thesis):
     """``relaxed_start=True``: the first pass starts from the input relaxed whatever K and the boundary (the seed
     grid at num = 30, K = 3 slide: measured 1.95 s against 2.84 s from the grid); the default leaves this input

@@ -470,16 +470,19 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
 
 
 def _relaxed_input(frame: Frame, surface, boundary: str, angles: tuple[float, float], max_iter: int, next_pass: int,
-                   callback, target_length: float | None = None) -> tuple[Frame | None, dict]:
+                   callback, tol: float, target_length: float | None = None, fit: int | None = None
+                   ) -> tuple[Frame | None, dict]:
     """The input relaxed on the surface for a pass to start from (:func:`hexframe.relax`, ``equalize``,
-    ``max_iter`` iterations at most): the relaxed frame, or None where it misses the envelope, and a record for
-    the report (the pass it starts, None if missed; its iterations and seconds)."""
+    ``max_iter`` iterations at most): the relaxed frame, or None where it misses the envelope or (given ``fit``)
+    its lengths need more than ``fit`` targets within ``tol``; and a record for the report (the pass it starts,
+    None if not used; its iterations, whether it met the envelope, the targets its lengths need, seconds)."""
     rel = relax(frame, surface, "equalize", boundary, angles=angles, max_iter=max_iter, target_length=target_length,
                 callback=None if callback is None else (
                     lambda it, cost: callback({"stage": "relaxed start", "iteration": it, "cost": cost})))
-    ok = rel.report["envelope_ok"]
-    record = {"from_pass": next_pass if ok else None, "iterations": rel.report["iterations"], "envelope_ok": ok,
-              "seconds": rel.report["seconds"]}
+    needed = cover_count(metrics.strut_lengths(rel.frame), tol)
+    ok = rel.report["envelope_ok"] and (fit is None or needed <= fit)
+    record = {"from_pass": next_pass if ok else None, "iterations": rel.report["iterations"],
+              "envelope_ok": rel.report["envelope_ok"], "lengths_needed": needed, "seconds": rel.report["seconds"]}
     return (rel.frame if ok else None), record
 
 
@@ -595,15 +598,17 @@ def rationalize(
         returned. The first pass that misses from an input outside the quality envelope is followed, if
         another pass is allowed, by one from the input relaxed on the surface (:func:`hexframe.relax`,
         ``equalize``, the same boundary and angles, one pass's iteration budget) where that relaxation meets
-        the envelope (``report["relaxed_start"]``: the pass it starts, None if it missed the envelope, and its
-        iterations, which ``report["iterations"]`` counts too; None if no relaxation ran). The
+        the envelope (``report["relaxed_start"]``: the pass it starts, None if it was not used; its iterations,
+        which ``report["iterations"]`` counts too; whether it met the envelope; ``lengths_needed``, the cover
+        count of its lengths at ``tol``; None if no relaxation ran). The
         first pass that folds a cell (self-intersecting or inverted) is followed, if another pass is allowed,
         by one from the input (or its relaxation) instead, and from then on every stage holds each cell corner
         convex (``report["convex_cells_from_pass"]``, None if no pass did).
-        With a free boundary (clustered targets, or one given target) the first pass already starts from the
-        input relaxed — a free relaxation makes every length equal on the surface, which one target fits —
-        (with ``target_length`` the target if it is held), unless the input's lengths already fit K targets
-        (one for ``cover`` or a given target) within ``tol``. See ``relaxed_start``.
+        With a free boundary (clustered targets, or one given target) the input is relaxed first (with
+        ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
+        the surface, which one target fits — unless its lengths already fit K targets (one for ``cover`` or a
+        given target) within ``tol``; the first pass starts from the relaxation where that meets the envelope
+        and its lengths fit those targets, from the input otherwise. See ``relaxed_start``.
     tighten : bool
         ``solve``: when a pass meets the tolerance and the envelope but leaves a node more than 1e-3 off the
         surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
@@ -674,10 +679,12 @@ def rationalize(
 
         free_first = boundary == "free" and asked is not None and cover_count(lens0, t) > asked
         if relaxed_start or (relaxed_start is None and free_first):
-            # a free boundary: the relaxation makes every length equal on the surface where it reaches the
-            # envelope, which one target fits (and so K): the passes start from it
+            # a free boundary: the relaxation makes every length equal on the surface where it converges, which
+            # one target fits (and so K): the passes start from it where it did (it met the envelope and its
+            # lengths fit the targets asked), otherwise from the input
             given = float(np.ravel(targets)[0]) if one and targets is not None and fix_targets else None
-            start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, 1, callback, given)
+            start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, 1, callback, t, given,
+                                            None if relaxed_start else asked)
             total_iters, input_checked = relaxed["iterations"], True
             if start is not None:
                 current, clus_a = origin, clus_origin = clustered(start)
@@ -736,7 +743,8 @@ def rationalize(
                 # on the surface (lengths equal, the envelope met), as hexframe run does
                 input_checked = True
                 if not metrics.quality(frame, surface, angles)["ok"]:
-                    start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, attempt + 2, callback)
+                    start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, attempt + 2, callback,
+                                                    t)
                     total_iters += relaxed["iterations"]
                     if start is not None:
                         current, clus_a = origin, clus_origin = clustered(start)
