@@ -280,28 +280,31 @@ def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
     assert after["std"] <= 3.8 and after["variations"] <= 200
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.235 mm (<= 3.0 asked); docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.192 mm (<= 3.0 asked); docs/relax.md")
 def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0
 
 
 def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
-    """Hex cells 15 x 30 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
-    the edge and its segment keeps little of the way; without the retry the interior point ends at std 1.48 mm
-    (95 variations), with the signed retry at one length (3e-9 mm). Without the retry (threshold 0) the result
-    must be the poor one, so the test sees the mechanism. (30 x 15, the earlier case here, now reaches one length
-    either way: the interior point recovers from its failed warm start.)"""
+    """Hex cells 30 x 15 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
+    the edge and its segment keeps little of the way, so a warm start with signed angles follows and the
+    attempt with the more equal lengths is kept (here the signed one: std 1.6e-8 against 2.3e-7 mm). Without
+    the retry (threshold 0) no signed attempt runs and the folded one is the result. Before the interior
+    point's "ratio" damping the folded attempt ended poor on 15 x 30 (std 1.48 mm, 95 variations) and the
+    retry was what reached one length; now the interior point recovers from it on both frames, and the retry
+    is a guard that costs iterations (208 against 90 here)."""
     srf, _ = thesis
-    frame = hf.tessellate(srf, cells=(15, 30))
+    frame = hf.tessellate(srf, cells=(30, 15))
     res = hf.relax(frame, srf, "equalize", "free")
-    chosen = res.report["phases"][-1]
-    assert chosen == {"phase": "chosen warm start", "margin_deg": 8.0, "angles": "signed"}
-    assert res.report["envelope_ok"]
-    assert res.report["after"]["std"] < 0.1
+    phases = res.report["phases"]
+    assert phases[-1] == {"phase": "chosen warm start", "margin_deg": 8.0, "angles": "signed"}
+    assert any("signed" in p["phase"] for p in phases[:-1])
+    assert res.report["envelope_ok"] and res.report["after"]["std"] < 1e-3
     monkeypatch.setattr(relax_mod, "_RETRY_BELOW", 0.0)
     plain = hf.relax(frame, srf, "equalize", "free")
     assert plain.report["phases"][-1]["angles"] == "fold"
-    assert plain.report["after"]["std"] > 10 * res.report["after"]["std"] + 0.5
+    assert not any("signed" in p["phase"] for p in plain.report["phases"])
+    assert res.report["after"]["std"] <= plain.report["after"]["std"]  # the better attempt is kept
 
 
 def test_a_start_the_hinges_cannot_pull_inside_reaches_the_envelope_by_the_lifted_phase(thesis):

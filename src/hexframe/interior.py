@@ -60,14 +60,22 @@ class IPSettings:
         cut to ~1e-2 and the merit crawls (measured: 220 such iterations, each lowering it by 2e-5 of the
         cost, on the fixed thesis relaxation from a 9-degree warm start)
     tau : fraction-to-boundary factor for slacks and duals
-    lam0 : Levenberg damping times the diagonal of J^T J, raised (x4, at most to 1) when a step must be cut
-        back and lowered (/3) when a full step is accepted. The constraints' part of the diagonal is left out,
+    lam0 : first Levenberg damping, times the diagonal of J^T J, moved after each step by ``damping`` (at
+        most 1, at least 1e-12). The constraints' part of the diagonal is left out,
         and the cap kept: both made the damping stall the steps along an active curved constraint (the
         Gauss-Newton model does not see its curvature, so such steps are cut back). A variable that no
         residual touches is damped by the constraints' diagonal A^T Sigma A instead: undamped, the
         rationalisation's tightening (residuals on the nodes' offsets only) had its steps cut ~100-fold by
         the line search for 300 iterations (thesis K = 1 free, tightening the last pass: 0.70 mm off the
         surface; damped, 70 iterations to 1.5e-9 mm)
+    damping : how the damping moves after a step: "step" (x4 when the step is shorter than 1, /3 when it is
+        full) or "ratio" (by the merit's actual decrease against the model's for the step taken: /3 above 0.75,
+        x4 below 0.25, as a trust region). "step" also raises it where only the fraction to the boundary cut
+        the step, nearly every step on a large frame, so the damping sits at its cap and the steps crawl: the
+        relaxation's hex 70 x 70 free (10,011 nodes) stopped on its 300-iteration cap at std 0.354 mm with
+        "step", and reached one length (1e-7 mm) in 178 with "ratio". The lifted phase one and the
+        tightening, whose merits are dominated by the barrier, keep "step" (with "ratio" the first stalled
+        outside on the seed's D_R start and the second ran to its iteration cap)
     solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "ldl", "cholmod")
     """
 
@@ -81,6 +89,7 @@ class IPSettings:
     stall_tol: float = 1e-4
     tau: float = 0.995
     lam0: float = 1e-6
+    damping: str = "step"
     solver: str = "auto"
 
 
@@ -145,6 +154,8 @@ def interior_point(
         ``cost`` and ``history`` are 1/2 |r|^2 (the barrier terms excluded).
     """
     cfg = IPSettings() if settings is None else settings
+    if cfg.damping not in ("step", "ratio"):
+        raise ValueError(f"interior_point: unknown damping rule {cfg.damping!r}")
     t0 = time.perf_counter()
     n = x0.size
     lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, dtype=np.float64)
@@ -242,7 +253,13 @@ def interior_point(
             break
         if values is not None:
             r_new, jac_new, c_new, a_new = fun(x_new)
-        lam = max(lam / 3.0, 1e-12) if alpha == 1.0 else min(lam * 4.0, 1.0)
+        if cfg.damping == "ratio":  # the model's decrease for alpha dx: (H + lam D) dx = -grad gives dx^T H dx
+            gdx = -float(grad @ dx)
+            modelled = alpha * gdx - 0.5 * alpha * alpha * (gdx - lam * float(dx @ (d_res * dx)))
+            ratio = (phi - phi_new) / modelled if modelled > 0.0 else 0.0
+            lam = max(lam / 3.0, 1e-12) if ratio > 0.75 else (min(lam * 4.0, 1.0) if ratio < 0.25 else lam)
+        else:
+            lam = max(lam / 3.0, 1e-12) if alpha == 1.0 else min(lam * 4.0, 1.0)
         # duals: the Newton step with its own fraction to the boundary, kept near mu / s
         dz_lo = mu / s_lo - z_lo - z_lo / s_lo * d_lo
         dz_hi = mu / s_hi - z_hi - z_hi / s_hi * d_hi

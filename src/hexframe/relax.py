@@ -451,15 +451,15 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
                                                        cost_target=cost_target,
                                                        solver=solver, cg_rtol=_CG_RTOL)), label, weight)
 
-    def ip_settings() -> IPSettings:  # the rest of the budget; mu in the squared mean length
+    def ip_settings(damping: str = "step") -> IPSettings:  # the rest of the budget; mu in the squared mean length
         return IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2, mu_min=_MU_MIN * prob.scale**2,
-                          tol=_IP_TOL, solver=direct)
+                          tol=_IP_TOL, damping=damping, solver=direct)
 
     def run_interior() -> LMResult:
         # mu0 is capped by the cost per slack inside interior_point: an already even frame (a regular grid on a
         # plane) is left where it is
         res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
-                             settings=ip_settings(), callback=progress(total))
+                             settings=ip_settings("ratio"), callback=progress(total))
         record(res, "equalize", None)
         return res
 
