@@ -672,10 +672,12 @@ def rationalize(
         # the fewest targets the input could need: K; 1 for one given target or for cover; None for given ones
         asked = 1 if one or (targets is None and cluster == "cover") else (lengths if targets is None else None)
 
+        def clustering(lens: np.ndarray) -> Clustering:  # at most K targets, and no more than the lengths need
+            return _initial_clustering(lens, _fewest(lens, lengths, t, cluster, targets, pins), t, cluster, targets,
+                                       pins, stuck)
+
         def clustered(start: Frame) -> tuple[Frame, Clustering]:  # a relaxed start and its starting targets
-            lens_s = metrics.strut_lengths(start)
-            return start, _initial_clustering(lens_s, _fewest(lens_s, lengths, t, cluster, targets, pins), t,
-                                              cluster, targets, pins, stuck)
+            return start, clustering(metrics.strut_lengths(start))
 
         free_first = boundary == "free" and asked is not None and cover_count(lens0, t) > asked
         if relaxed_start or (relaxed_start is None and free_first):
@@ -760,8 +762,7 @@ def rationalize(
             current = cand
             lens_c = metrics.strut_lengths(cand)
             if targets is None:
-                clus_a = _initial_clustering(lens_c, _fewest(lens_c, lengths, t, cluster, None, pins), t, cluster,
-                                             None, pins, stuck)
+                clus_a = clustering(lens_c)
             else:
                 clus_a = _initial_clustering(lens_c, lengths, t, cluster, clus.targets if fix_targets else tg_c)
         if tighten and not best[0][0] and best[0][2] > _TIGHTEN_ABOVE and best[5] != tightened_pass:
