@@ -1,4 +1,4 @@
-"""Envelope terms: the signed sector angle of the exterior phases against the 3D angle, and its gradients."""
+"""Envelope terms: node-angle gradients, the Jacobian pattern, and cell windings."""
 
 from __future__ import annotations
 
@@ -8,49 +8,22 @@ import pytest
 from hexframe import envelope as env
 
 
-def _sector(theta: float, rise: float) -> np.ndarray:
-    """Centre at the origin, struts of lengths 1 and 2 at ``theta`` apart in the xy plane, both rising ``rise``
-    out of it (radians)."""
-    a = np.array([np.cos(rise), 0.0, np.sin(rise)])
-    b = 2.0 * np.array([np.cos(rise) * np.cos(theta), np.cos(rise) * np.sin(theta), np.sin(rise)])
-    return np.array([[0.0, 0.0, 0.0], a, b])
-
-
-def test_signed_angle_is_continuous_through_180_degrees_where_the_3d_angle_folds():
-    tri, axis = np.array([[0, 1, 2]]), np.array([[0.0, 0.0, 1.0]])
-    sweep = np.radians(np.linspace(150.0, 210.0, 121))
-    signed = np.array([env.signed_angle_terms(_sector(t, 0.2), tri, axis)[0][0] for t in sweep])
-    raw = np.array([env.angle_terms(_sector(t, 0.2), tri)[0][0] for t in sweep])
-    assert np.all(np.diff(signed) > 0)  # monotone through pi: no jump
-    assert raw.max() < np.pi and np.argmax(raw) == 60  # the 3D angle turns back at the projection's 180 degrees
-    np.testing.assert_allclose(signed[60], np.pi)
-
-
 def _random_sectors(k: int, seed: int):
-    """``k`` sectors of random points (x (3k, 3), triplets (k, 3)) and random unit axes (k, 3)."""
+    """``k`` sectors of random points: x (3k, 3), triplets (k, 3)."""
     rng = np.random.default_rng(seed)
-    x = rng.normal(size=(3 * k, 3))
-    axis = rng.normal(size=(k, 3))
-    return x, np.arange(3 * k).reshape(k, 3), axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    return rng.normal(size=(3 * k, 3)), np.arange(3 * k).reshape(k, 3)
 
 
-def test_signed_angle_is_never_closer_to_90_degrees_than_the_3d_angle():
-    x, tri, axis = _random_sectors(100, 0)
-    phi, _ = env.signed_angle_terms(x, tri, axis)
-    theta, _ = env.angle_terms(x, tri)
-    folded = np.where(phi > np.pi, 2.0 * np.pi - phi, phi)  # the same sector measured in [0, pi]
-    assert np.all(np.abs(folded - np.pi / 2) >= np.abs(theta - np.pi / 2) - 1e-12)
-
-
-def test_signed_angle_gradients_match_finite_differences():
-    x, tri, axis = _random_sectors(10, 1)
-    _, grad = env.signed_angle_terms(x, tri, axis)
+def test_angle_gradients_match_finite_differences():
+    x, tri = _random_sectors(10, 1)
+    theta, grad = env.angle_terms(x, tri)
+    assert np.all((theta > 0) & (theta < np.pi))
     h = 1e-6
     for slot in range(3):
         for d in range(3):
             e = np.zeros_like(x)
             e[tri[:, slot], d] = h
-            fd = (env.signed_angle_terms(x + e, tri, axis)[0] - env.signed_angle_terms(x - e, tri, axis)[0]) / (2 * h)
+            fd = (env.angle_terms(x + e, tri)[0] - env.angle_terms(x - e, tri)[0]) / (2 * h)
             np.testing.assert_allclose(grad[:, slot, d], fd, atol=1e-6)
 
 

@@ -285,26 +285,17 @@ def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0
 
 
-def test_failed_warm_start_is_retried_with_signed_angles(thesis, monkeypatch):
-    """Hex cells 30 x 15 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
-    the edge and its segment keeps little of the way, so a warm start with signed angles follows and the
-    attempt with the more equal lengths is kept (here the signed one: std 1.6e-8 against 2.3e-7 mm). Without
-    the retry (threshold 0) no signed attempt runs and the folded one is the result. Before the interior
-    point's "ratio" damping the folded attempt ended poor on 15 x 30 (std 1.48 mm, 95 variations) and the
-    retry was what reached one length; now the interior point recovers from it on both frames, and the retry
-    is a guard that costs iterations (208 against 90 here)."""
+def test_a_failed_warm_start_is_recovered_by_the_interior_point(thesis):
+    """Hex cells 15 x 30 on the thesis surface, free boundary: the folded-angle warm start turns cells over at
+    the edge and its segment to the feasible point keeps little of the way; the interior point (its ratio-test
+    damping) still reaches one length from there. Before that damping it ended at std 1.48 mm (95
+    variations), and a retry with signed angles was what reached one length (removed in session 9: on 18
+    relaxations it changed nothing at 0.1 mm, at twice the time)."""
     srf, _ = thesis
-    frame = hf.tessellate(srf, cells=(30, 15))
+    frame = hf.tessellate(srf, cells=(15, 30))
     res = hf.relax(frame, srf, "equalize", "free")
-    phases = res.report["phases"]
-    assert phases[-1] == {"phase": "chosen warm start", "margin_deg": 8.0, "angles": "signed"}
-    assert any("signed" in p["phase"] for p in phases[:-1])
-    assert res.report["envelope_ok"] and res.report["after"]["std"] < 1e-3
-    monkeypatch.setattr(relax_mod, "_RETRY_BELOW", 0.0)
-    plain = hf.relax(frame, srf, "equalize", "free")
-    assert plain.report["phases"][-1]["angles"] == "fold"
-    assert not any("signed" in p["phase"] for p in plain.report["phases"])
-    assert res.report["after"]["std"] <= plain.report["after"]["std"]  # the better attempt is kept
+    assert res.report["phases"][-1] == {"phase": "chosen warm start", "margin_deg": 8.0}
+    assert res.report["envelope_ok"] and res.report["after"]["std"] < 1e-3 and res.report["after"]["variations"] == 1
 
 
 def test_a_start_the_hinges_cannot_pull_inside_reaches_the_envelope_by_the_lifted_phase(thesis):

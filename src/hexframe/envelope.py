@@ -18,7 +18,6 @@ __all__ = [
     "sector_orientation",
     "corner_triplets",
     "strut_terms",
-    "signed_angle_terms",
     "angle_terms",
     "turn_terms",
     "chain_to_uv",
@@ -133,39 +132,6 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
         gb = -(ea[d] - c * eb[d]) / qb
         grad[:, 0, d], grad[:, 1, d], grad[:, 2, d] = -(ga + gb), ga, gb
     return theta, grad
-
-
-def signed_angle_terms(x: np.ndarray, triplets: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sector angles measured about fixed axes, ``phi = atan2((a x b) . n, a . b)`` in [0, 2 pi), and gradients.
-
-    ``a``, ``b`` are the struts from the centre to j and k, ``n`` the triplet's unit axis (the surface normal at
-    the centre, times the sector's orientation from :func:`sector_orientation`): a sector that turns reflex
-    measures more than pi, continuously, where the unsigned 3D angle folds back at pi. Since
-    ``|(a x b) . n| <= |a x b|``, ``phi`` is never closer to 90 degrees than the 3D angle: an envelope around 90
-    degrees that holds ``phi`` holds the 3D angle too. (The only discontinuity is at phi = 0 / 2 pi, two
-    struts on top of each other.)
-
-    Parameters
-    ----------
-    x : (n, 3) float, node positions
-    triplets : (k, 3) int, (centre, j, k)
-    axis : (k, 3) float, unit axes
-
-    Returns
-    -------
-    phi : (k,) float, radians in [0, 2 pi)
-    grad : (k, 3, 3) float, d phi / d x of the centre, j and k
-    """
-    a = x[triplets[:, 1]] - x[triplets[:, 0]]
-    b = x[triplets[:, 2]] - x[triplets[:, 0]]
-    y = np.einsum("ij,ij->i", np.cross(a, b), axis)
-    c = np.einsum("ij,ij->i", a, b)
-    phi = np.mod(np.arctan2(y, c), 2.0 * np.pi)
-    den = np.maximum(c * c + y * y, 1e-300)[:, None]
-    # d phi = (c dy - y dc) / (c^2 + y^2); dy/da = b x n, dy/db = n x a, dc/da = b, dc/db = a
-    ga = (c[:, None] * np.cross(b, axis) - y[:, None] * b) / den
-    gb = (c[:, None] * np.cross(axis, a) - y[:, None] * a) / den
-    return phi, np.stack([-(ga + gb), ga, gb], axis=1)
 
 
 def turn_terms(uv: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> tuple[np.ndarray, np.ndarray | None]:

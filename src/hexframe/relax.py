@@ -59,9 +59,6 @@ _MU_MIN = 4e-12
 # took the fixed thesis case from 37 interior iterations to 251 for std 3.239 -> 3.237 mm
 _IP_TOL = 1e-3
 _BACK_OFF = 0.9  # fraction of the way to the envelope's edge where the interior-point phase starts
-# a warm start whose segment to the feasible point keeps less than this is retried with signed angles: the
-# failures measured kept 0.3 % and 1.3 % of the way (cells turned over at a free edge), the successes 24-100 %
-_RETRY_BELOW = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,7 +202,6 @@ class _Problem:
     struts: np.ndarray
     tri_angle: np.ndarray  # (k, 3) node angles (centre, j, k)
     orient: np.ndarray  # (k,) +-1, see envelope.sector_orientation
-    axis: np.ndarray  # (k, 3) the start's unit normal at each angle's centre times its orientation
     tri_turn: np.ndarray  # (6c, 3) cell corners (previous, corner, next)
     n_var: int
     target: float | None
@@ -231,16 +227,11 @@ class _Problem:
         degrees, and on a curved surface the 3D angle there is well below 180 (struts rising out of the tangent
         plane), so folding makes the angle jump (160 -> 200 degrees measured on the thesis surface) and the
         earlier barrier phase stalled on it. Inside the envelope the corner-turn terms already keep cells convex, and
-        the raw 3D angle (what ``metrics.quality`` checks) is smooth. ``"signed"``: the angle about the start's
-        normals, continuous through 180 degrees (:func:`envelope.signed_angle_terms`); the retry of a failed
-        warm start (see :func:`_relax_equalize`). ``None``: the 3D angle.
+        the raw 3D angle (what ``metrics.quality`` checks) is smooth. ``None``: the 3D angle.
         """
         uv = self.uv(x)
         s, su, sv = self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)
-        if exterior == "signed":
-            theta, g_ang = env.signed_angle_terms(s, self.tri_angle, self.axis)
-        else:
-            theta, g_ang = env.angle_terms(s, self.tri_angle)
+        theta, g_ang = env.angle_terms(s, self.tri_angle)
         if exterior == "fold":
             centre = self.tri_angle[:, 0]
             a = s[self.tri_angle[:, 1]] - s[centre]
@@ -284,10 +275,9 @@ class _Problem:
         g_uv = env.chain_to_uv(g_len, self.struts, d["su"], d["sv"])
         return r_len, self.length_jac(g_uv, None if self.target is not None else -self.scale * length / mu**2)
 
-    def penalty(self, x: np.ndarray, weight: float, margin: float, exterior: str = "fold"
-                ) -> tuple[np.ndarray, sp.csr_matrix]:
+    def penalty(self, x: np.ndarray, weight: float, margin: float) -> tuple[np.ndarray, sp.csr_matrix]:
         """Lengths plus an exterior hinge penalty on the envelope (the warm start: may end slightly outside)."""
-        d = self._measure(x, exterior)
+        d = self._measure(x, "fold")
         r_len, j_len = self._lengths(x, d)
         r_env, j_env = self._hinges(d, weight * self.scale, margin)
         return np.concatenate([r_len, r_env]), sp.vstack([j_len, j_env], format="csr")
@@ -373,11 +363,10 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
     su, sv = surface.first_derivatives(frame.uv[:, 0], frame.uv[:, 1], clamp=True)[1:]
     normal = np.cross(su, sv)
     orient = env.sector_orientation(np.asarray(frame.nodes), normal, tri)
-    unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
     struts, corners = np.asarray(frame.struts), env.corner_triplets(frame.cells)
     return _Problem(
         surface=surface, uv0=np.array(frame.uv, dtype=np.float64), free=free, column=column,
-        struts=struts, tri_angle=tri, orient=orient, axis=orient[:, None] * unit[tri[:, 0]],
+        struts=struts, tri_angle=tri, orient=orient,
         tri_turn=corners,
         n_var=n_var, target=target, scale=scale, lo=math.radians(angles[0]), hi=math.radians(angles[1]),
         margin=math.radians(margin),
@@ -386,17 +375,16 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
     )
 
 
-def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30
-                     ) -> tuple[np.ndarray, float]:
+def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30) -> np.ndarray:
     """The point ``inside + a (target - inside)``, ``a`` = 0.9 times the largest ``a`` in [0, 1] (bisection) that
-    is strictly inside the envelope (``target`` itself, a = 1, if it is inside), and ``a``; ``inside`` must be.
+    is strictly inside the envelope (``target`` itself, a = 1, if it is inside); ``inside`` must be.
 
     The 0.9 keeps the interior point off the envelope's edge: started on it (slack ~1e-9) every step of the
     earlier barrier phase was rejected on the fixed thesis case with a 6-degree warm start (std stuck at
     10.4 mm; 3.69 mm with the back-off).
     """
     if prob.strictly_inside(target):
-        return target, 1.0
+        return target
     lo, hi = 0.0, 1.0
     for _ in range(steps):
         a = 0.5 * (lo + hi)
@@ -404,7 +392,7 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
             lo = a
         else:
             hi = a
-    return inside + _BACK_OFF * lo * (target - inside), _BACK_OFF * lo
+    return inside + _BACK_OFF * lo * (target - inside)
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
@@ -499,24 +487,18 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # feasible point that is still strictly inside. The interior point alone, from the feasible point, took
         # 60-200 iterations for results no better on the whole (docs/relax.md). Each margin in warm_starts is
         # one attempt with its own iteration budget; the feasible result with the most equal lengths is kept.
-        # An attempt whose segment keeps less than _RETRY_BELOW of the way (its warm start ended with cells
-        # turned over) is followed by one with signed angles.
         x_feasible = x.copy()
         best = None
-        attempts = [(m, "fold") for m in warm_starts]
-        for pen_margin, measure in attempts:  # the list grows by the retries
+        for pen_margin in warm_starts:
             limit = total + max_iter
             x = x_start.copy()
             aim = math.radians(pen_margin)
-            label = f"warm start {pen_margin:g} deg" + (", signed angles" if measure == "signed" else "")
+            label = f"warm start {pen_margin:g} deg"
             for weight in _PENALTY_WEIGHTS:
                 if total >= limit:
                     break
-                run(lambda z, w=weight, mg=aim, ms=measure: prob.penalty(z, w, mg, ms), 0.0, label, weight,
-                    _PENALTY_ITER)
-            x, kept = _furthest_inside(prob, x_feasible, x)
-            if kept < _RETRY_BELOW and measure == "fold":
-                attempts.append((pen_margin, "signed"))
+                run(lambda z, w=weight, mg=aim: prob.penalty(z, w, mg), 0.0, label, weight, _PENALTY_ITER)
+            x = _furthest_inside(prob, x_feasible, x)
             # 3. equal lengths inside the envelope: a primal-dual interior point holds every constraint
             reason, converged = "iteration limit (spent before the interior-point phase)", False
             if total < limit:
@@ -525,9 +507,9 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             r_len, _ = prob._lengths(x, prob._measure(x))
             spread = float(r_len @ r_len)
             if best is None or spread < best[0]:
-                best = (spread, x.copy(), reason, converged, pen_margin, measure)
-        _, x, reason, converged, chosen, measure = best
-        phases.append({"phase": "chosen warm start", "margin_deg": chosen, "angles": measure})
+                best = (spread, x.copy(), reason, converged, pen_margin)
+        _, x, reason, converged, chosen = best
+        phases.append({"phase": "chosen warm start", "margin_deg": chosen})
     uv = prob.uv(x)
     return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": total,
             "converged": converged, "reason": reason, "phases": phases, "history": history,
@@ -588,8 +570,7 @@ def relax(
     warm_starts : sequence of float
         ``equalize``: the margins (degrees) of the warm starts, one attempt each (see docs/relax.md); the
         feasible result with the most equal lengths is kept. One start at 8 degrees by default; (6, 8, 10)
-        tries three, at three times the cost. A start that fails (its segment to the feasible point keeps
-        under 5 % of the way) is retried once with signed angles.
+        tries three, at three times the cost.
     linear_solver : {"ldl", "cholmod", "lu", "cg"}, optional
         ``equalize``: how each step's damped normal equations are solved: sparse LDL^T (exact), supernodal
         sparse Cholesky (CHOLMOD, exact), sparse LU (exact, slower) or Jacobi-preconditioned conjugate
