@@ -2,8 +2,8 @@
 
 Each function returns values and their gradients with respect to the node positions involved, as dense
 per-row arrays ``(k, t, d)`` (row, node slot, coordinate) together with the node ids ``(k, t)``. The caller
-chains 3D gradients to surface parameters with :func:`chain_to_uv` and assembles sparse Jacobians with
-:func:`assemble`. Lengths in surface units (mm), angles in radians.
+chains 3D gradients to surface parameters with :func:`chain_to_uv` and assembles sparse Jacobians with a
+:class:`JacobianPattern`. Lengths in surface units (mm), angles in radians.
 """
 
 from __future__ import annotations

@@ -640,8 +640,13 @@ def rationalize(
     lens0 = metrics.strut_lengths(frame)
     stuck = immovable_struts(frame, surface, boundary) if method == "solve" else np.zeros(lens0.size, dtype=bool)
     pins = _pins(lens0[stuck], lengths, t, cluster, targets)
-    k0 = _fewest(lens0, lengths, t, cluster, targets, pins) if method == "solve" else lengths
-    clus = _initial_clustering(lens0, k0, t, cluster, targets, pins, stuck)
+
+    def clustering(lens: np.ndarray) -> Clustering:  # solve: at most K targets, no more than the lengths need
+        return _initial_clustering(lens, _fewest(lens, lengths, t, cluster, targets, pins), t, cluster, targets,
+                                   pins, stuck)
+
+    clus = clustering(lens0) if method == "solve" else _initial_clustering(lens0, lengths, t, cluster, targets,
+                                                                           pins, stuck)
     if method == "thesis":
         from .release import release
 
@@ -669,18 +674,16 @@ def rationalize(
         budget = 250 if max_iter is None else int(max_iter)
         tightened, tightened_pass = {"ran": False}, None
         one = np.size(targets) == 1 if targets is not None else lengths == 1 and cluster != "cover"
-        # the fewest targets the input could need: K; 1 for one given target or for cover; None for given ones
+        # the targets a free relaxation's lengths must fit: K; 1 for one given target or for cover; None (no
+        # relaxed start by default) for several given targets
         asked = 1 if one or (targets is None and cluster == "cover") else (lengths if targets is None else None)
-
-        def clustering(lens: np.ndarray) -> Clustering:  # at most K targets, and no more than the lengths need
-            return _initial_clustering(lens, _fewest(lens, lengths, t, cluster, targets, pins), t, cluster, targets,
-                                       pins, stuck)
 
         def clustered(start: Frame) -> tuple[Frame, Clustering]:  # a relaxed start and its starting targets
             return start, clustering(metrics.strut_lengths(start))
 
-        free_first = boundary == "free" and asked is not None and cover_count(lens0, t) > asked
-        if relaxed_start or (relaxed_start is None and free_first):
+        free_first = (relaxed_start is None and boundary == "free" and asked is not None
+                      and cover_count(lens0, t) > asked)
+        if relaxed_start or free_first:
             # a free boundary: the relaxation makes every length equal on the surface where it converges, which
             # one target fits (and so K): the passes start from it where it did (it met the envelope and its
             # lengths fit the targets asked), otherwise from the input
