@@ -1,4 +1,4 @@
-"""Envelope terms: node-angle gradients, the Jacobian pattern, and cell windings."""
+"""Envelope terms: node-angle gradients, the strut lengths' curvature, the Jacobian pattern, and cell windings."""
 
 from __future__ import annotations
 
@@ -25,6 +25,30 @@ def test_angle_gradients_match_finite_differences():
             e[tri[:, slot], d] = h
             fd = (env.angle_terms(x + e, tri)[0] - env.angle_terms(x - e, tri)[0]) / (2 * h)
             np.testing.assert_allclose(grad[:, slot, d], fd, atol=1e-6)
+
+
+def _hessian_fd(grad_fn, x: np.ndarray, nodes: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central differences of ``grad_fn(x)`` ((t, 3) gradient over ``nodes`` (t,)): (3t, 3t)."""
+    t = nodes.size
+    out = np.zeros((3 * t, 3 * t))
+    for col in range(3 * t):
+        e = np.zeros_like(x)
+        e[nodes[col // 3], col % 3] = h
+        out[:, col] = (grad_fn(x + e) - grad_fn(x - e)).ravel() / (2 * h)
+    return 0.5 * (out + out.T)
+
+
+def test_length_curvature_is_the_weighted_length_hessian():
+    rng = np.random.default_rng(6)
+    x = rng.normal(size=(8, 3))
+    struts = np.array([[0, 1], [2, 3], [4, 5], [6, 7], [1, 2]])
+    w = rng.uniform(0.0, 2.0, 5)
+    v = env.length_curvature(x, struts, w)
+    assert v.shape == (5, 2, 2, 3)
+    for i in range(5):
+        hess = _hessian_fd(lambda z, i=i: env.strut_terms(z, struts[i:i + 1])[1][0], x, struts[i])
+        rows = v[i].reshape(2, 6)
+        np.testing.assert_allclose(rows.T @ rows, w[i] * hess, atol=1e-7)
 
 
 def _pattern_case(seed: int):

@@ -68,14 +68,14 @@ def test_an_infeasible_start_is_refused():
 
 
 def test_a_curvature_model_speeds_up_a_curved_active_constraint():
-    """The disk's constraint |x|^2 <= 1 has Hessian 2 I: with the multiplier's curvature in the matrix the
-    projection converges in fewer iterations, to the same point."""
+    """The disk's constraint |x|^2 <= 1 has Hessian 2 I: with the multiplier's curvature in the matrix (as
+    G^T G, G = sqrt(2 |y|) I) the projection converges in fewer iterations, to the same point."""
     point = np.array([3.0, 4.0, 0.0])
     fun, lo, hi = _disk(point)
     cfg = IPSettings(mu_min=1e-12)
     plain = interior_point(fun, np.zeros(3), lo, hi, settings=cfg)
     curved = interior_point(fun, np.zeros(3), lo, hi, settings=cfg,
-                            curvature=lambda x, y: sp.identity(3, format="csc") * (2.0 * abs(y[0])))
+                            curvature=lambda x, y: sp.identity(3, format="csr") * np.sqrt(2.0 * abs(y[0])))
     np.testing.assert_allclose(curved.x, point / 5.0, atol=1e-6)
     assert curved.iterations < plain.iterations
 

@@ -141,10 +141,6 @@ def test_gram_matrix_matches_the_sparse_products():
     row, col = np.argwhere(a.toarray() == 0.0)[0]
     wider = (a + sp.csr_matrix(([1.0], ([row], [col])), shape=a.shape)).tocsr()  # one entry more
     assert not gram.matches(GramMatrix.canonical([j, wider]))
-    pos, vals = gram.positions((a.T @ a).tocsc())  # inside the pattern
-    assert pos.size == vals.size
-    with pytest.raises(ValueError, match="outside the pattern"):
-        gram.positions(sp.csc_matrix(np.ones((40, 40))))
 
 
 def _grid_with_hub(k: int) -> sp.csc_matrix:

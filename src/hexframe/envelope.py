@@ -19,6 +19,7 @@ __all__ = [
     "corner_triplets",
     "strut_terms",
     "angle_terms",
+    "length_curvature",
     "turn_terms",
     "chain_to_uv",
     "JacobianPattern",
@@ -90,6 +91,22 @@ def strut_terms(x: np.ndarray, struts: np.ndarray) -> tuple[np.ndarray, np.ndarr
     length = np.sqrt(np.einsum("ij,ij->i", d, d))
     e = d / np.maximum(length, 1e-300)[:, None]
     return length, np.stack([-e, e], axis=1)
+
+
+def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """``weight_s d2 L_s`` (weight >= 0, (m,)) as rank-one terms: ``sum_t v_t v_t^T`` with v (m, 2, 2, 3), term t
+    (the two unit vectors e_1, e_2 normal to the strut), then node a and node b, then x, y, z.
+    d2 L / d(a, b)^2 = [[P, -P], [-P, P]] with P = (I - e e^T) / L = (e_1 e_1^T + e_2 e_2^T) / L."""
+    d = x[struts[:, 1]] - x[struts[:, 0]]
+    length = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-300)
+    e = d / length[:, None]
+    # e_1: e crossed with the axis it is least aligned with (never parallel), e_2 = e x e_1
+    e1 = np.cross(e, np.eye(3)[np.argmin(np.abs(e), axis=1)])
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(e, e1)
+    scale = np.sqrt(weight / length)[:, None, None]
+    v = np.stack([e1, e2], axis=1) * scale  # (m, 2, 3)
+    return np.stack([-v, v], axis=2)
 
 
 def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> tuple[np.ndarray, np.ndarray | None]:

@@ -16,8 +16,8 @@ Every constraint is in the matrix at every iteration, so its sparsity pattern ne
 factorisation's analysis is done once (for a CHOLMOD factor of 10,000 unknowns or more, offered a
 nested-dissection ordering beside CHOLMOD's own: :func:`hexframe.optim.nested_dissection`). Second derivatives
 are left out, of the residuals (sum r_i d2r_i) and of the constraints (sum z_i d2c_i), unless the caller passes
-a positive semidefinite model of the latter (``curvature``); so convergence is linear where the residuals stay
-large or an active constraint is curved.
+a positive semidefinite model of them (``curvature``, as G^T G); so convergence is linear where the residuals
+stay large or an active constraint is curved.
 
 Box bounds are kept as in :func:`hexframe.optim.levenberg_marquardt`: a variable on its bound with the merit
 gradient pointing outward is held, and trial points are projected onto the box.
@@ -141,9 +141,10 @@ def interior_point(
     settings : IPSettings
     callback : callable, optional, ``callback(iteration, cost)`` after every accepted step
     curvature : callable, optional
-        ``curvature(x, y) -> (n, n)`` sparse, positive semidefinite (so the matrix stays definite), with a
-        pattern inside that of J^T J + A^T A: added to the matrix as a model of the constraints' curvature for
-        the multipliers ``y = z_lo - z_hi`` (m,)
+        ``curvature(x, y) -> G`` (q, n) sparse, with a pattern that does not depend on x or y: G^T G (positive
+        semidefinite, so the matrix stays definite) is added to the matrix as a model of the curvature that
+        Gauss-Newton leaves out (the residuals' second derivatives, the constraints' for the multipliers
+        ``y = z_lo - z_hi`` (m,))
     values : callable, optional
         ``values(x) -> (r, c)``, the same values as ``fun`` without Jacobians: the line search's trial points
         use it (worth it where steps are often cut back), and ``fun`` runs once at the accepted point
@@ -190,19 +191,20 @@ def interior_point(
         sigma[lo_idx] += z_lo / s_lo
         sigma[hi_idx] += z_hi / s_hi
         g_res = jac.T @ r
-        blocks = GramMatrix.canonical([jac, a])
-        if gram is None or not gram.matches(blocks):
-            gram = GramMatrix(blocks)
-        normal = gram.values(blocks, [None, sigma])
+        blocks, weights = [jac, a], [None, sigma]
         if curvature is not None:
             y = np.zeros(m)
             y[lo_idx] += z_lo
             y[hi_idx] -= z_hi
-            pos, vals = gram.positions(curvature(x, y))
-            normal += np.bincount(pos, vals, minlength=normal.size)
+            blocks.append(curvature(x, y))
+            weights.append(None)
+        blocks = GramMatrix.canonical(blocks)
+        if gram is None or not gram.matches(blocks):
+            gram = GramMatrix(blocks)
+        normal = gram.values(blocks, weights)
         # damping: J^T J's diagonal (Sigma's would stall the tangential steps), and the barrier's for the
         # variables no residual touches (without any, their steps have no scale)
-        d_res, d_bar = gram.diagonals(blocks, [None, sigma])
+        d_res, d_bar = gram.diagonals(blocks, weights)[:2]
         floor = 1e-12 * max(d_res.max(initial=0.0), 1.0)
         d_res = np.maximum(np.where(d_res > floor, d_res, d_bar), floor)
         solved = None

@@ -309,16 +309,6 @@ class GramMatrix:
         return [np.bincount(b.indices, b.data ** 2 if w is None else b.data ** 2 * w[rows], minlength=self.n)
                 for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
 
-    def positions(self, m: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
-        """Where the upper-triangle entries of the symmetric ``m`` (n, n) land among the stored entries, and
-        their values; ValueError if one lies outside the pattern."""
-        u = _upper(m)
-        keys = np.repeat(np.arange(self.n, dtype=np.int64), np.diff(u.indptr)) * self.n + u.indices
-        pos = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
-        if np.any(self._keys[pos] != keys):
-            raise ValueError("GramMatrix: an entry of the added matrix lies outside the pattern")
-        return pos, u.data
-
     def matrix(self, data: np.ndarray) -> sp.csc_matrix:
         """The upper triangle (n, n) with these stored entries."""
         return sp.csc_matrix((data, self.rows, self.indptr), shape=(self.n, self.n))

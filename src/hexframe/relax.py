@@ -211,11 +211,21 @@ class _Problem:
     margin: float  # radians: how far inside the envelope the feasibility phase aims
     length_jac: env.JacobianPattern  # every strut (and the common length's column)
     envelope_jac: env.JacobianPattern  # every node angle, then every corner turn
+    curvature_jac: env.JacobianPattern  # two rows per strut (its length's curvature, see curvature())
+    last: dict = field(default_factory=dict, repr=False)  # see _surface_at
 
     def uv(self, x: np.ndarray) -> np.ndarray:
         uv = self.uv0.copy()
         uv[self.free] = x[: self.n_var - (1 if self.target is None else 0)]
         return uv
+
+    def _surface_at(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """uv (n, 2) at ``x`` and the surface's points and first derivatives there (n, 3) each; the last ``x``'s
+        kept, since the interior point asks for the curvature model where it last evaluated the problem."""
+        if "x" not in self.last or not np.array_equal(self.last["x"], x):
+            uv = self.uv(x)
+            self.last.update(x=x.copy(), at=(uv, *self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)))
+        return self.last["at"]
 
     def _measure(self, x: np.ndarray, exterior: str | None = None) -> dict[str, Any]:
         """Positions, node angles and corner turns at ``x`` with their gradients (lengths: :meth:`_lengths`).
@@ -229,8 +239,7 @@ class _Problem:
         earlier barrier phase stalled on it. Inside the envelope the corner-turn terms already keep cells convex, and
         the raw 3D angle (what ``metrics.quality`` checks) is smooth. ``None``: the 3D angle.
         """
-        uv = self.uv(x)
-        s, su, sv = self.surface.first_derivatives(uv[:, 0], uv[:, 1], clamp=True)
+        uv, s, su, sv = self._surface_at(x)
         theta, g_ang = env.angle_terms(s, self.tri_angle)
         if exterior == "fold":
             centre = self.tri_angle[:, 0]
@@ -293,6 +302,27 @@ class _Problem:
         """c = [node angles (k,), corner turns (6c,)] and dc/dx from a :meth:`_measure` dict."""
         g_ang = env.chain_to_uv(d["g_ang"], self.tri_angle, d["su"], d["sv"])
         return np.concatenate([d["theta"], d["turn"]]), self.envelope_jac(np.concatenate([g_ang, d["g_turn"]]))
+
+    def curvature(self, x: np.ndarray, y: np.ndarray) -> sp.csr_matrix:
+        """G (2m, n_var) with G^T G = sum_s |r_s| d2 r_s: a positive semidefinite model of the length residuals'
+        curvature, which Gauss-Newton leaves out (through the surface's first derivatives only). The
+        multipliers ``y`` are not used (the node angles' curvature: docs/relax.md, session 10).
+
+        A honeycomb has 1.5 struts per node against 2 parameters, so its lengths leave about n / 2 directions
+        (its mechanisms) flat to first order: J^T J is singular there, and the steps along them grew until the
+        lengths' second order made the merit rise and the line search cut them. With the model the thesis
+        case's interior point takes 46 / 99 / 50 iterations (fixed / slide / free) instead of 88 / 105 / 31,
+        hex 70 x 70 86 / 113 / 75 instead of 165 / 206 / 146, each run ending on the Newton decrement instead
+        of a stall. |r| rather than the closer max(r, 0) (also semidefinite): 86 / 130 / 81 at 70 x 70."""
+        _, s, su, sv = self._surface_at(x)
+        length = env.strut_terms(s, self.struts)[0]
+        if self.target is None:  # r = scale (L / mu - 1): d r / d L = scale / mu
+            slope = self.scale / float(x[-1])
+            weight = np.abs(slope * length - self.scale) * slope
+        else:
+            weight = np.abs(length - self.target)
+        rows = env.length_curvature(s, self.struts, weight).reshape(-1, 2, 3)
+        return self.curvature_jac(env.chain_to_uv(rows, np.repeat(self.struts, 2, axis=0), su, sv))
 
     def lifted(self, z: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix, np.ndarray, sp.csr_matrix]:
         """The feasibility problem as an interior point's phase one: z = (the node parameters, t), the envelope
@@ -372,6 +402,7 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
         margin=math.radians(margin),
         length_jac=env.JacobianPattern(struts, column, n_var, None if target is not None else n_var - 1),
         envelope_jac=env.JacobianPattern(np.concatenate([tri, corners]), column, n_var),
+        curvature_jac=env.JacobianPattern(np.repeat(struts, 2, axis=0), column, n_var),
     )
 
 
@@ -447,7 +478,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # mu0 is capped by the cost per slack inside interior_point: an already even frame (a regular grid on a
         # plane) is left where it is
         res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
-                             settings=ip_settings("ratio"), callback=progress(total))
+                             settings=ip_settings("ratio"), callback=progress(total), curvature=prob.curvature)
         record(res, "equalize", None)
         return res
 

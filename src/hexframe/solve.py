@@ -446,12 +446,10 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         lens = metrics.lengths(x, frame.struts)
         return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0]])
 
-    def curvature(zr, y):  # |y_s| d2L_s, positive semidefinite (solve_terms.length_curvature)
+    def curvature(zr, y):  # G with G^T G = |y_s| d2L_s, positive semidefinite (solve_terms.length_curvature)
         _, _, (x, dx) = at(zr)
         rows, cols, vals = length_curvature(terms, x, dx, np.abs(y[:m]))
-        rows, cols = prob.colmap[rows], prob.colmap[cols]
-        keep = (rows >= 0) & (cols >= 0)
-        return sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(zr.size, zr.size))
+        return assemble([(np.zeros(2 * m), rows, cols, vals)], prob.free_idx.size, prob.colmap)[1]
 
     zr = z[prob.free_idx]
     c = values(zr)[1]

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .envelope import length_curvature as env_length_curvature
 from .metrics import node_struts
 
 __all__ = ["Terms", "positions", "closeness", "length", "length_curvature", "angle", "angle_values", "angle_triples",
@@ -160,21 +161,18 @@ def _angle_jacobian(t: Terms, dx: np.ndarray, act: np.ndarray, parts, weight: fl
 
 
 def length_curvature(t: Terms, x: np.ndarray, dx: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, ...]:
-    """A positive semidefinite model of ``sum_s weight_s d2 L_s`` (weight >= 0, (m,)) over the full vector:
-    each strut length's Hessian through the positions' first derivatives only, ``J^T (I - e e^T) / L J`` (the
-    Gauss-Newton part; the positions' own curvature left out). Triplets ``rows, cols, vals`` of a symmetric
-    matrix, a (6, 6) block per strut."""
+    """A positive semidefinite model of ``sum_s weight_s d2 L_s`` (weight >= 0, (m,)) over the full vector, as
+    ``G^T G``: each strut length's Hessian through the positions' first derivatives only, ``J^T (I - e e^T) / L
+    J`` (the Gauss-Newton part; the positions' own curvature left out), two rows of G per strut
+    (:func:`hexframe.envelope.length_curvature`). G's triplets ``rows, cols, vals`` (the pattern does not depend
+    on x or the weights)."""
     a, b = t.struts[:, 0], t.struts[:, 1]
-    d = x[b] - x[a]
-    ln = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
-    e = d / ln[:, None]
-    proj = (np.eye(3)[None] - e[:, :, None] * e[:, None, :]) / ln[:, None, None]
-    jx = np.concatenate([-dx[a], dx[b]], axis=2)  # (m, 3, 6): d(x_b - x_a) / d(uvh_a, uvh_b)
-    h = np.einsum("kdi,kde,kej->kij", jx, proj, jx) * weight[:, None, None]
+    v = env_length_curvature(x, t.struts, weight)  # (m, 2 terms, 2 nodes, 3)
+    vals = np.concatenate([np.einsum("mti,mij->mtj", v[:, :, 0], dx[a]),
+                           np.einsum("mti,mij->mtj", v[:, :, 1], dx[b])], axis=2)  # (m, 2, 6)
     cols = np.concatenate([_node_cols(a), _node_cols(b)], axis=1)  # (m, 6)
-    rows6 = np.broadcast_to(cols[:, :, None], h.shape)
-    cols6 = np.broadcast_to(cols[:, None, :], h.shape)
-    return rows6.ravel(), cols6.ravel(), h.ravel()
+    rows = np.repeat(np.arange(2 * a.size), 6)
+    return rows, np.repeat(cols, 2, axis=0).ravel(), vals.ravel()
 
 
 def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
