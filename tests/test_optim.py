@@ -58,6 +58,42 @@ def test_bounds_hold():
 
 
 
+def _two_bars(span: float = 3.0):
+    """A joint p (the 2 variables) between fixed ends (0, 0) and (span, 0), two bars of rest length 1:
+    residuals |p - end| - 1. Past span 2 the bars cannot reach: the minimiser is the midpoint with both
+    residuals span / 2 - 1 > 0, and there J^T J is singular across the line (a mechanism), where the true
+    Hessian's curvature sum r_i d2 r_i is 2 (span / 2 - 1) / (span / 2); G holds it, two rows per bar."""
+    ends = np.array([[0.0, 0.0], [span, 0.0]])
+
+    def fun(p):
+        d = p[None, :] - ends
+        ln = np.linalg.norm(d, axis=1)
+        return ln - 1.0, sp.csr_matrix(d / ln[:, None])
+
+    def curvature(p):
+        d = p[None, :] - ends
+        ln = np.linalg.norm(d, axis=1)
+        e = d / ln[:, None]
+        normal = np.column_stack([-e[:, 1], e[:, 0]])  # d2 |d| = (I - e e^T) / |d| = n n^T / |d| in 2D
+        return sp.csr_matrix(normal * np.sqrt(np.abs(ln - 1.0) / ln)[:, None])
+
+    return fun, curvature
+
+
+def test_a_curvature_model_takes_lm_across_a_mechanism():
+    """Gauss-Newton alone drives the joint onto the line, where J^T J turns singular across it: the steps
+    across grow, are refused, the damping climbs, and the joint stops short of the midpoint (x = 1.594 after
+    100 iterations). With the bars' curvature the same LM reaches the midpoint in a handful."""
+    fun, curvature = _two_bars()
+    cfg = LMSettings(max_iter=100, ftol=0.0, xtol=1e-12, gtol=1e-10)
+    start = np.array([1.2, 0.9])
+    plain = levenberg_marquardt(fun, start, settings=cfg)
+    curved = levenberg_marquardt(fun, start, settings=cfg, curvature=curvature)
+    np.testing.assert_allclose(curved.x, [1.5, 0.0], atol=1e-9)
+    assert curved.converged and curved.iterations <= 10 and curved.cost == pytest.approx(0.25)
+    assert abs(plain.x[0] - 1.5) > 1e-2 and plain.cost > 0.25 + 1e-3
+
+
 @pytest.mark.parametrize("solver, kind", [("ldl", LDL), ("cholmod", Cholesky)])
 def test_reused_factorization_updates_for_the_same_pattern(solver, kind):
     """ReusedFactorization keeps one factor and re-does only its numbers while the pattern stays (the same

@@ -204,6 +204,29 @@ def test_analytic_derivatives_match_finite_differences():
     assert not np.all(tight.lifted(np.append(x[:-1], 0.0))[2] > lo_l)
 
 
+def test_curvature_model_is_the_weighted_length_hessian_on_a_plane():
+    """On a plane the positions are linear in (u, v), so G^T G (relax's model of the length residuals'
+    curvature) is exactly sum_s |r_s| d2 r_s over the node parameters (finite differences of the analytic
+    Jacobian); the common length's couplings are left out of the model."""
+    srf = examples.plane((300.0, 200.0))
+    frame = hf.tessellate(srf, cells=(3, 3))
+    prob = relax_mod._problem(frame, srf, relax_mod.held_parameters(frame, srf, "fixed"), (60.0, 165.0), None, 0.5)
+    rng = np.random.default_rng(2)
+    x = np.append(prob.uv0[prob.free] + rng.normal(0.0, 0.01, int(prob.free.sum())), prob.scale * 0.9)
+    r, jac = prob.constrained(x)[:2]
+    nodes = prob.n_var - 1
+    h = 1e-6
+    hess = np.zeros((r.size, nodes, nodes))  # d2 r_s / dx_i dx_j
+    for j in range(nodes):
+        e = np.zeros(x.size)
+        e[j] = h
+        hess[:, :, j] = ((prob.constrained(x + e)[1] - prob.constrained(x - e)[1]).toarray()[:, :nodes]) / (2 * h)
+    want = np.einsum("s,sij->ij", np.abs(r), 0.5 * (hess + hess.transpose(0, 2, 1)))
+    g = prob.curvature(x).toarray()
+    assert g.shape == (2 * frame.n_struts, prob.n_var) and not np.any(g[:, -1])
+    np.testing.assert_allclose((g.T @ g)[:nodes, :nodes], want, atol=1e-6 * np.abs(want).max())
+
+
 def test_target_length():
     srf, frame = _regular_plane()
     res = hf.relax(frame, srf, "equalize", "free", target_length=95.0)
@@ -280,7 +303,7 @@ def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
     assert after["std"] <= 3.8 and after["variations"] <= 200
 
 
-@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.162 mm (<= 3.0 asked); docs/relax.md")
+@pytest.mark.xfail(strict=True, reason="bar not reached: fixed boundary std 3.184 mm (<= 3.0 asked); docs/relax.md")
 def test_thesis_case_fixed_std_bar(thesis_results):
     assert thesis_results["fixed"].report["after"]["std"] <= 3.0
 

@@ -435,6 +435,7 @@ def levenberg_marquardt(
     upper: np.ndarray | None = None,
     settings: LMSettings | None = None,
     callback: Callable[[int, float], None] | None = None,
+    curvature: Callable[[np.ndarray], sp.spmatrix] | None = None,
 ) -> LMResult:
     """Minimise 1/2 |r(x)|^2 subject to lower <= x <= upper.
 
@@ -447,6 +448,9 @@ def levenberg_marquardt(
     settings : LMSettings
     callback : callable, optional
         ``callback(iteration, cost)`` after every iteration (progress reporting).
+    curvature : callable, optional
+        ``curvature(x) -> G`` (q, n) sparse: G^T G, a positive semidefinite model of the residuals' curvature
+        (sum r_i d2 r_i), is added to J^T J in the normal equations and in the model the damping is judged by.
 
     Returns
     -------
@@ -481,7 +485,14 @@ def levenberg_marquardt(
         if lam is None:
             lam = cfg.lam0
         accepted = False
-        normal = _NormalEquations(jac, r, free, diag, cfg, factors)
+        if curvature is None:
+            model = jac
+            normal = _NormalEquations(jac, r, free, diag, cfg, factors)
+        else:  # [J; G] and [r; 0]: the gradient stays J^T r, the matrix becomes J^T J + G^T G
+            g_model = curvature(x)
+            model = sp.vstack([jac, g_model], format="csr")
+            normal = _NormalEquations(model, np.concatenate([r, np.zeros(g_model.shape[0])]), free, diag, cfg,
+                                      factors)
         for _ in range(30):
             dx = normal.solve(lam)
             x_new = np.clip(x + dx, lo, hi)
@@ -489,7 +500,7 @@ def levenberg_marquardt(
             r_new, jac_new = fun(x_new)
             cost_new = 0.5 * float(r_new @ r_new)
             # predicted decrease of the linear model along the projected step
-            jstep = jac @ step
+            jstep = model @ step
             predicted = -(g @ step) - 0.5 * float(jstep @ jstep)
             rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
             if cost_new < cost and rho > 0:

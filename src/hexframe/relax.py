@@ -303,17 +303,19 @@ class _Problem:
         g_ang = env.chain_to_uv(d["g_ang"], self.tri_angle, d["su"], d["sv"])
         return np.concatenate([d["theta"], d["turn"]]), self.envelope_jac(np.concatenate([g_ang, d["g_turn"]]))
 
-    def curvature(self, x: np.ndarray, y: np.ndarray) -> sp.csr_matrix:
+    def curvature(self, x: np.ndarray) -> sp.csr_matrix:
         """G (2m, n_var) with G^T G = sum_s |r_s| d2 r_s: a positive semidefinite model of the length residuals'
-        curvature, which Gauss-Newton leaves out (through the surface's first derivatives only). The
-        multipliers ``y`` are not used (the node angles' curvature: docs/relax.md, session 10).
+        curvature, which Gauss-Newton leaves out (through the surface's first derivatives only), for the warm
+        starts' LM and the interior point (not the envelope's curvature: docs/relax.md, session 10).
 
         A honeycomb has 1.5 struts per node against 2 parameters, so its lengths leave about n / 2 directions
         (its mechanisms) flat to first order: J^T J is singular there, and the steps along them grew until the
-        lengths' second order made the merit rise and the line search cut them. With the model the thesis
-        case's interior point takes 46 / 99 / 50 iterations (fixed / slide / free) instead of 88 / 105 / 31,
-        hex 70 x 70 86 / 113 / 75 instead of 165 / 206 / 146, each run ending on the Newton decrement instead
-        of a stall. |r| rather than the closer max(r, 0) (also semidefinite): 86 / 130 / 81 at 70 x 70."""
+        lengths' second order made the merit rise and the line search cut them. With the model in the interior
+        point alone the thesis case took 46 / 99 / 50 interior iterations (fixed / slide / free) instead of
+        88 / 105 / 31 and hex 70 x 70 86 / 113 / 75 instead of 165 / 206 / 146, each run ending on the Newton
+        decrement instead of a stall; in the warm starts too, the whole runs took 87 / 94 / 62 iterations
+        instead of 128 / 159 / 104. |r| rather than the closer max(r, 0) (also semidefinite): 70 x 70 took
+        86 / 130 / 81 interior iterations with it."""
         _, s, su, sv = self._surface_at(x)
         length = env.strut_terms(s, self.struts)[0]
         if self.target is None:  # r = scale (L / mu - 1): d r / d L = scale / mu
@@ -463,12 +465,13 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         return None if callback is None else (lambda i, cost: callback(offset + i, cost))
 
     def run(fun, cost_target: float, label: str, weight: float | None, cap: int | None = None,
-            phase_ftol: float = ftol) -> None:
+            phase_ftol: float = ftol, curvature=None) -> None:
         budget = limit - total if cap is None else min(limit - total, cap)
         record(levenberg_marquardt(fun, x, lower=lower, upper=upper, callback=progress(total),
                                    settings=LMSettings(max_iter=max(budget, 1), ftol=phase_ftol,
                                                        cost_target=cost_target,
-                                                       solver=solver, cg_rtol=_CG_RTOL)), label, weight)
+                                                       solver=solver, cg_rtol=_CG_RTOL),
+                                   curvature=curvature), label, weight)
 
     def ip_settings(damping: str = "step") -> IPSettings:  # the rest of the budget; mu in the squared mean length
         return IPSettings(max_iter=max(limit - total, 1), mu0=_MU0 * prob.scale**2, mu_min=_MU_MIN * prob.scale**2,
@@ -478,7 +481,8 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # mu0 is capped by the cost per slack inside interior_point: an already even frame (a regular grid on a
         # plane) is left where it is
         res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
-                             settings=ip_settings("ratio"), callback=progress(total), curvature=prob.curvature)
+                             settings=ip_settings("ratio"), callback=progress(total),
+                             curvature=lambda z, y: prob.curvature(z))
         record(res, "equalize", None)
         return res
 
@@ -528,7 +532,8 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
             for weight in _PENALTY_WEIGHTS:
                 if total >= limit:
                     break
-                run(lambda z, w=weight, mg=aim: prob.penalty(z, w, mg), 0.0, label, weight, _PENALTY_ITER)
+                run(lambda z, w=weight, mg=aim: prob.penalty(z, w, mg), 0.0, label, weight, _PENALTY_ITER,
+                    curvature=prob.curvature)
             x = _furthest_inside(prob, x_feasible, x)
             # 3. equal lengths inside the envelope: a primal-dual interior point holds every constraint
             reason, converged = "iteration limit (spent before the interior-point phase)", False
