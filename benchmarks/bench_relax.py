@@ -16,7 +16,8 @@ relax_mod = importlib.import_module("hexframe.relax")  # the module (hexframe.re
 
 def _interior_iteration(srf, frame) -> tuple[float, int] | None:
     """Seconds per interior-point iteration on ``frame`` (boundary fixed), from its own start when that is
-    inside the envelope: 6 iterations less 1 (the first also does the symbolic analysis), and the unknowns."""
+    inside the envelope, with the lengths' curvature model as relax passes it: 6 iterations less 1 (the first
+    also does the symbolic analysis), and the unknowns."""
     prob = relax_mod._problem(frame, srf, relax_mod.held_parameters(frame, srf, "fixed"), (60.0, 165.0), None, 0.5)
     x = np.append(prob.uv0[prob.free], prob.scale)
     if not prob.strictly_inside(x):
@@ -28,7 +29,8 @@ def _interior_iteration(srf, frame) -> tuple[float, int] | None:
     for n_it in (1, 6):
         settings = IPSettings(max_iter=n_it, mu0=relax_mod._MU0 * prob.scale**2, solver="cholmod")
         t0 = time.perf_counter()
-        interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper, settings=settings)
+        interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper, settings=settings,
+                       curvature=lambda z, y: prob.curvature(z))
         times.append(time.perf_counter() - t0)
     return (times[1] - times[0]) / 5.0, prob.n_var
 
