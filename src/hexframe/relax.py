@@ -317,7 +317,7 @@ class _Problem:
         instead of 128 / 159 / 104. |r| rather than the closer max(r, 0) (also semidefinite): 70 x 70 took
         86 / 130 / 81 interior iterations with it."""
         _, s, su, sv = self._surface_at(x)
-        length = env.strut_terms(s, self.struts)[0]
+        length = metrics.lengths(s, self.struts)
         if self.target is None:  # r = scale (L / mu - 1): d r / d L = scale / mu
             slope = self.scale / float(x[-1])
             weight = np.abs(slope * length - self.scale) * slope
