@@ -49,6 +49,10 @@ def test_length_curvature_is_the_weighted_length_hessian():
         hess = _hessian_fd(lambda z, i=i: env.strut_terms(z, struts[i:i + 1])[1][0], x, struts[i])
         rows = v[i].reshape(2, 6)
         np.testing.assert_allclose(rows.T @ rows, w[i] * hess, atol=1e-7)
+    x[3] = x[2]  # strut 1 of no length (a trial step may make one): no direction, its terms left out
+    with np.errstate(all="raise"):
+        v = env.length_curvature(x, struts, w)
+    assert np.all(v[1] == 0.0) and np.all(np.isfinite(v))
 
 
 def _pattern_case(seed: int):

@@ -98,13 +98,16 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
     (the two unit vectors e_1, e_2 normal to the strut), then node a and node b, then x, y, z.
     d2 L / d(a, b)^2 = [[P, -P], [-P, P]] with P = (I - e e^T) / L = (e_1 e_1^T + e_2 e_2^T) / L."""
     d = x[struts[:, 1]] - x[struts[:, 0]]
-    length = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-300)
-    e = d / length[:, None]
+    length = np.sqrt(np.einsum("ij,ij->i", d, d))
+    # a strut of (next to) no length, as a trial step may make one, has no direction and an unbounded Hessian:
+    # its terms are left out (zero rows), which keeps the model finite and semidefinite
+    void = length <= 1e-12 * max(float(length.max(initial=0.0)), 1.0)
+    e = np.where(void[:, None], np.array([1.0, 0.0, 0.0]), d / np.where(void, 1.0, length)[:, None])
     # e_1: e crossed with the axis it is least aligned with (never parallel), e_2 = e x e_1
     e1 = np.cross(e, np.eye(3)[np.argmin(np.abs(e), axis=1)])
     e1 /= np.linalg.norm(e1, axis=1)[:, None]
     e2 = np.cross(e, e1)
-    scale = np.sqrt(weight / length)[:, None, None]
+    scale = np.where(void, 0.0, np.sqrt(weight / np.where(void, 1.0, length)))[:, None, None]
     v = np.stack([e1, e2], axis=1) * scale  # (m, 2, 3)
     return np.stack([-v, v], axis=2)
 
