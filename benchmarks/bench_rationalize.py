@@ -14,6 +14,7 @@ import scipy.sparse as sp
 
 import hexframe as hf
 from common import emit, peak_rss_mb, quick, reference_note
+from hexframe import pardiso
 from hexframe import solve as hs
 from hexframe.optim import LDL, Cholesky
 from hexframe.solve_terms import Terms, angle_triples
@@ -38,7 +39,8 @@ def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None
 
 def _kernels(srf, frame) -> None:
     """Time one LM iteration's kernels on ``frame``: residuals + Jacobian, and one factorisation of J^T J + lam D
-    by qdldl's LDL^T and by CHOLMOD (what the solver uses at this size)."""
+    by qdldl's LDL^T, by CHOLMOD and by PARDISO where MKL is installed (what the solver uses at this size then,
+    CHOLMOD otherwise)."""
     n = frame.n_nodes
     clus = hf.cluster(hf.metrics.strut_lengths(frame), 3)
     prob = hs._Problem(frame, srf, 3, "free", np.zeros(3, dtype=bool), False)
@@ -58,13 +60,22 @@ def _kernels(srf, frame) -> None:
     t0 = time.perf_counter()
     Cholesky(a11)
     t_chol = time.perf_counter() - t0
+    t_par = None
+    if pardiso.available():
+        t0 = time.perf_counter()
+        pardiso.Pardiso(a11)
+        t_par = time.perf_counter() - t0
     # thesis case: 172 iterations made 267 evaluations and 262 factorisations, about 1.5 of each per iteration
-    projected = 250 * 1.5 * (t_fun + t_chol)
+    projected = 250 * 1.5 * (t_fun + (t_chol if t_par is None else t_par))
     emit("rationalize", f"{n:,} nodes: residuals + Jacobian", t_fun, "s", "", f"{jac.shape[0]:,} x {jac.shape[1]:,}")
     emit("rationalize", f"{n:,} nodes: one sparse LDL^T (qdldl, AMD)", t_ldl, "s", "",
          f"{a11.shape[0]:,} unknowns, {a11.nnz:,} entries", None)
-    emit("rationalize", f"{n:,} nodes: one sparse Cholesky (CHOLMOD, supernodal; the solver's choice here)",
-         t_chol, "s", "", f"{t_ldl / t_chol:.1f}x faster than LDL^T", None)
+    choice = "" if t_par is not None else "; the solver's choice here"
+    emit("rationalize", f"{n:,} nodes: one sparse Cholesky (CHOLMOD, supernodal{choice})", t_chol, "s", "",
+         f"{t_ldl / t_chol:.1f}x faster than LDL^T", None)
+    if t_par is not None:
+        emit("rationalize", f"{n:,} nodes: one sparse Cholesky (MKL PARDISO, analysis included; the solver's "
+             "choice here)", t_par, "s", "", f"{t_chol / t_par:.1f}x faster than CHOLMOD", None)
     emit("rationalize", f"{n:,} nodes: projected whole solve (250 it x 1.5 x (evaluation + factorisation))",
          projected, "s", "<= 120 s", reference_note("projection from the two kernels, not a run"), projected <= 120.0)
 

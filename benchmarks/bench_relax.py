@@ -9,15 +9,16 @@ import numpy as np
 
 import hexframe as hf
 from common import emit, peak_rss_mb, quick, reference_note
+from hexframe import optim, pardiso
 from hexframe.interior import IPSettings, interior_point
 
 relax_mod = importlib.import_module("hexframe.relax")  # the module (hexframe.relax is the function)
 
 
-def _interior_iteration(srf, frame) -> tuple[float, int] | None:
+def _interior_iteration(srf, frame) -> tuple[float, int, str] | None:
     """Seconds per interior-point iteration on ``frame`` (boundary fixed), from its own start when that is
     inside the envelope, with the lengths' curvature model as relax passes it: 6 iterations less 1 (the first
-    also does the symbolic analysis), and the unknowns."""
+    also does the symbolic analysis), the unknowns and the factorisation ("cholesky", as relax runs it)."""
     prob = relax_mod._problem(frame, srf, relax_mod.held_parameters(frame, srf, "fixed"), (60.0, 165.0), None, 0.5)
     x = np.append(prob.uv0[prob.free], prob.scale)
     if not prob.strictly_inside(x):
@@ -27,12 +28,13 @@ def _interior_iteration(srf, frame) -> tuple[float, int] | None:
     upper = np.append(np.broadcast_to(np.array([u1, v1]), prob.uv0.shape)[prob.free], np.inf)
     times = []
     for n_it in (1, 6):
-        settings = IPSettings(max_iter=n_it, mu0=relax_mod._MU0 * prob.scale**2, solver="cholmod")
+        settings = IPSettings(max_iter=n_it, mu0=relax_mod._MU0 * prob.scale**2, solver="cholesky")
         t0 = time.perf_counter()
         interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper, settings=settings,
                        curvature=lambda z, y: prob.curvature(z))
         times.append(time.perf_counter() - t0)
-    return (times[1] - times[0]) / 5.0, prob.n_var
+    kind = "PARDISO" if prob.n_var >= optim.PARDISO_FROM and pardiso.available() else "CHOLMOD"
+    return (times[1] - times[0]) / 5.0, prob.n_var, kind
 
 
 def _thesis_case(srf) -> None:
@@ -75,7 +77,7 @@ def _scaling(srf) -> None:
         timed = _interior_iteration(srf, frame)
         if timed is not None:
             emit("relax", f"equalize/fixed, hex {frame.n_nodes:,} nodes: time per interior-point iteration "
-                 f"({timed[1]:,} unknowns, CHOLMOD)", timed[0], "s", "linear in n", reference_note(), None)
+                 f"({timed[1]:,} unknowns, {timed[2]})", timed[0], "s", "linear in n", reference_note(), None)
     if not quick():
         frame = hf.tessellate(srf, cells=sizes[-1])
         iters = 20

@@ -8,6 +8,7 @@ import pytest
 import scipy.sparse as sp
 
 from hexframe.optim import LDL, Cholesky, LMSettings, check_jacobian, factorize, levenberg_marquardt
+from hexframe.pardiso import Pardiso, available
 
 
 def _chain(n: int = 40, seed: int = 0):
@@ -94,7 +95,10 @@ def test_a_curvature_model_takes_lm_across_a_mechanism():
     assert abs(plain.x[0] - 1.5) > 1e-2 and plain.cost > 0.25 + 1e-3
 
 
-@pytest.mark.parametrize("solver, kind", [("ldl", LDL), ("cholmod", Cholesky)])
+@pytest.mark.parametrize("solver, kind", [
+    ("ldl", LDL), ("cholmod", Cholesky),
+    pytest.param("pardiso", Pardiso, marks=pytest.mark.skipif(not available(), reason="MKL is not installed here")),
+])
 def test_reused_factorization_updates_for_the_same_pattern(solver, kind):
     """ReusedFactorization keeps one factor and re-does only its numbers while the pattern stays (the same
     object, updated in place), and analyses anew for another pattern."""

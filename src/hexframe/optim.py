@@ -22,12 +22,19 @@ import scipy.sparse as sp
 from cvxopt import cholmod
 from scipy.sparse.linalg import cg, splu
 
+from . import pardiso
+
 __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_marquardt", "check_jacobian",
            "stack_blocks", "DIRECT_SOLVERS", "GramMatrix", "ReusedFactorization", "ShiftedMatrix",
            "nested_dissection"]
 
-DIRECT_SOLVERS = ("auto", "ldl", "cholmod", "lu")
-CHOLMOD_FROM = 10_000  # unknowns: "auto" uses CHOLMOD from here on, qdldl's LDL^T below (see factorize)
+DIRECT_SOLVERS = ("auto", "cholesky", "ldl", "cholmod", "pardiso", "lu")
+CHOLMOD_FROM = 10_000  # unknowns: "auto" uses a supernodal Cholesky from here on, qdldl's LDL^T below
+# unknowns from which "cholesky" (and "auto") takes MKL's PARDISO instead of CHOLMOD where MKL is installed; on
+# the relaxation's interior-point matrix a numerical factorisation took 27 ms against 91 ms at 19,461 unknowns and
+# 0.58 s against 2.3 s at 198,469, and 2.0 ms against 4.2 ms at 2,117, where its slower solve (2.2 ms against
+# 0.4) took the gain back
+PARDISO_FROM = 10_000
 # unknowns from which ReusedFactorization(ordering="auto") offers CHOLMOD a nested-dissection ordering; the
 # relaxation's interior-point matrix: numeric factorisation 0.125 -> 0.09 s at 19,461 unknowns (the dissection
 # 0.16 s, once), 4.2 -> 2.5 s at 198,469 (2.3 s once), no gain at 1,893
@@ -52,9 +59,11 @@ class LMSettings:
         are eliminated by a Schur complement so that the sparse factorisation sees only the sparse block
     solver : "ldl" (sparse LDL^T of the symmetric positive definite damped normal matrix, qdldl with AMD
         ordering: exact, and 4.8x faster than "lu" on the thesis relaxation, 3.4 ms vs 16 ms per factorisation),
-        "cholmod" (supernodal sparse Cholesky, exact: the fastest from ~1e4 unknowns on), "auto" (the default:
-        "cholmod" from ``CHOLMOD_FROM`` free unknowns on, "ldl" below), "lu" (scipy's SuperLU, exact) or "cg"
-        (Jacobi-preconditioned conjugate gradients, inexact; ignores ``dense_tail``)
+        "cholmod" (supernodal sparse Cholesky, exact: the fastest from ~1e4 unknowns on), "pardiso" (MKL's
+        supernodal sparse Cholesky, where MKL is installed: 3-4x faster than CHOLMOD at 1e4-1e5 nodes),
+        "cholesky" (PARDISO from ``PARDISO_FROM`` unknowns on where MKL is installed, CHOLMOD otherwise), "auto"
+        (the default: "cholesky" from ``CHOLMOD_FROM`` free unknowns on, "ldl" below), "lu" (scipy's SuperLU,
+        exact) or "cg" (Jacobi-preconditioned conjugate gradients, inexact; ignores ``dense_tail``)
     permc_spec : column ordering of the "lu" solver (scipy.sparse.linalg.splu); COLAMD was measured 45x faster
         than MMD_AT_PLUS_A on the thesis case's normal matrix (0.031 s vs 1.41 s per factorisation)
     cg_rtol, cg_maxiter : relative residual and iteration cap of the "cg" solver
@@ -215,21 +224,29 @@ class Cholesky:
 
 
 def _resolve(solver: str, n: int) -> str:
-    """The direct solver "auto" stands for at ``n`` unknowns (others stand for themselves)."""
-    if solver != "auto":
-        return solver
-    return "cholmod" if n >= CHOLMOD_FROM else "ldl"
+    """The direct solver "auto" and "cholesky" stand for at ``n`` unknowns (others stand for themselves)."""
+    if solver == "auto":
+        solver = "cholesky" if n >= CHOLMOD_FROM else "ldl"
+    if solver == "cholesky":
+        solver = "pardiso" if n >= PARDISO_FROM and pardiso.available() else "cholmod"
+    if solver == "pardiso" and not pardiso.available():
+        raise RuntimeError("solver 'pardiso': MKL's runtime library is not installed (pip install mkl)")
+    return solver
 
 
 def factorize(a: sp.spmatrix, solver: str = "auto"):
     """A direct factorisation of the symmetric positive definite ``a`` (full matrix) with ``solve(b)``:
-    ``"ldl"`` (:class:`LDL`), ``"cholmod"`` (:class:`Cholesky`), ``"lu"`` (SuperLU) or ``"auto"``: CHOLMOD from
-    ``CHOLMOD_FROM`` unknowns on, LDL^T below it (faster there: no supernodes to gain, less overhead)."""
+    ``"ldl"`` (:class:`LDL`), ``"cholmod"`` (:class:`Cholesky`), ``"pardiso"``
+    (:class:`hexframe.pardiso.Pardiso`), ``"lu"`` (SuperLU), ``"cholesky"`` (PARDISO from ``PARDISO_FROM``
+    unknowns on where MKL is installed, CHOLMOD otherwise) or ``"auto"``: "cholesky" from ``CHOLMOD_FROM``
+    unknowns on, LDL^T below it (faster there: no supernodes to gain, less overhead)."""
     if solver not in DIRECT_SOLVERS:
         raise ValueError(f"solver: expected one of {DIRECT_SOLVERS}, got {solver!r}")
     solver = _resolve(solver, a.shape[0])
     if solver == "lu":
         return splu(sp.csc_matrix(a), permc_spec="COLAMD")
+    if solver == "pardiso":
+        return pardiso.Pardiso(a)
     return LDL(a) if solver == "ldl" else Cholesky(a)
 
 
@@ -347,9 +364,10 @@ class ShiftedMatrix:
 
 
 class ReusedFactorization:
-    """The sparse factorisation one solver run keeps between steps, so that LDL^T and CHOLMOD re-use their
-    analysis while the matrix keeps its pattern. ``solver``: "auto", "ldl", "cholmod" (read the upper
-    triangle, see :attr:`upper`) or "lu" (SuperLU of the full matrix, ``permc_spec`` its column ordering).
+    """The sparse factorisation one solver run keeps between steps, so that LDL^T, CHOLMOD and PARDISO re-use
+    their analysis while the matrix keeps its pattern. ``solver``: "auto", "cholesky", "ldl", "cholmod",
+    "pardiso" (read the upper triangle, see :attr:`upper`; see :class:`LMSettings`) or "lu" (SuperLU of the
+    full matrix, ``permc_spec`` its column ordering).
     ``ordering`` of a CHOLMOD factor: "amd" (CHOLMOD's own) or "auto", which from ``METIS_FROM`` unknowns on
     also offers it a nested dissection (:func:`nested_dissection`; CHOLMOD keeps the better) — worth it where
     the pattern never changes (the dissection costs about one factorisation), as in the interior point."""
@@ -358,16 +376,19 @@ class ReusedFactorization:
         if ordering not in ("amd", "auto"):
             raise ValueError(f"ReusedFactorization: unknown ordering {ordering!r}")
         self.solver, self.permc_spec, self.ordering = solver, permc_spec, ordering
-        self.upper = solver in ("auto", "ldl", "cholmod")
-        self.factor: LDL | Cholesky | None = None
+        self.upper = solver not in ("lu", "cg")
+        self.factor: LDL | Cholesky | pardiso.Pardiso | None = None
 
     def __call__(self, a: sp.csc_matrix):
         """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
         if self.upper:
+            kind = _resolve(self.solver, a.shape[0])
             if self.factor is not None and _same_pattern(a, self.factor.pattern):
                 self.factor = self.factor.update(a)
-            elif _resolve(self.solver, a.shape[0]) != "cholmod":
+            elif kind == "ldl":
                 self.factor = LDL(a, upper=True)
+            elif kind == "pardiso":
+                self.factor = pardiso.Pardiso(a, upper=True)
             else:
                 metis = self.ordering == "auto" and a.shape[0] >= METIS_FROM
                 self.factor = Cholesky(a, upper=True, ordering=nested_dissection(a) if metis else None)

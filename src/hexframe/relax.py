@@ -433,7 +433,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     prob = _problem(frame, surface, held, angles, target, margin)
     # the interior point's steps need exact solves; its matrix holds every constraint, and CHOLMOD factorised it
     # in 7.2 ms against 10.3 ms for LDL^T at 1e3 nodes
-    direct = "cholmod" if solver in (None, "cg") else solver
+    direct = "cholesky" if solver in (None, "cg") else solver
     if solver is None:
         solver = "cg" if prob.n_var > _DIRECT_LIMIT else "ldl"
     (u0, u1), (v0, v1) = surface.domain
@@ -607,9 +607,9 @@ def relax(
         ``equalize``: the margins (degrees) of the warm starts, one attempt each (see docs/relax.md); the
         feasible result with the most equal lengths is kept. One start at 8 degrees by default; (6, 8, 10)
         tries three, at three times the cost.
-    linear_solver : {"ldl", "cholmod", "lu", "cg"}, optional
+    linear_solver : {"ldl", "cholmod", "pardiso", "lu", "cg"}, optional
         ``equalize``: how each step's damped normal equations are solved: sparse LDL^T (exact), supernodal
-        sparse Cholesky (CHOLMOD, exact), sparse LU (exact, slower) or Jacobi-preconditioned conjugate
+        sparse Cholesky (CHOLMOD or MKL's PARDISO, exact), sparse LU (exact, slower) or Jacobi-preconditioned conjugate
         gradients (inexact, for large frames); by default LDL^T up to 5,000 unknowns, CG beyond (at 10^4 nodes
         CG's inexact iterations took 0.17 s, CHOLMOD's exact ones 0.30 s).
     ftol : float
@@ -640,8 +640,9 @@ def relax(
     if boundary not in BOUNDARY_MODES:
         raise SettingsError(f"boundary: unknown mode {boundary!r}; choose one of {', '.join(BOUNDARY_MODES)}")
     lo, hi = _check_angles(angles)
-    if linear_solver not in (None, "ldl", "cholmod", "lu", "cg"):
-        raise SettingsError(f"linear_solver: expected 'ldl', 'cholmod', 'lu', 'cg' or None, got {linear_solver!r}")
+    if linear_solver not in (None, "ldl", "cholmod", "pardiso", "lu", "cg"):
+        raise SettingsError("linear_solver: expected 'ldl', 'cholmod', 'pardiso', 'lu', 'cg' or None, got "
+                            f"{linear_solver!r}")
     tol = positive_number(tol, "tol")
     target = positive_number(target_length, "target_length", allow_none=True)
     margin = float(margin)

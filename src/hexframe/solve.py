@@ -457,7 +457,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         return None
     # the first barrier weight: the cost per constraint side (mu0 unbounded, so interior_point's cap sets it;
     # 100 times that: K = 1 free 0.70 -> 1.95 mm)
-    settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * band) ** 2, tol=1e-3, solver="cholmod")
+    settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * band) ** 2, tol=1e-3, solver="cholesky")
     res = interior_point(fun, zr, c_lo, c_hi, lower=prob.lower, upper=prob.upper, settings=settings,
                          curvature=curvature, values=values)
     uvh, tg = prob.split(prob.full(z, res.x))
