@@ -224,7 +224,7 @@ def test_reused_factorization_offers_large_cholmod_factors_a_nested_dissection(m
     up = optim._upper(a)
     amd = optim.ReusedFactorization("cholmod")(up)
     assert not calls  # the default ordering is CHOLMOD's own
-    reused = optim.ReusedFactorization("cholmod", ordering="auto")
+    reused = optim.ReusedFactorization("cholmod", steady=True)
     first = reused(up)
     assert calls == [a.shape]
     np.testing.assert_allclose(a @ first.solve(rhs), rhs, atol=1e-10)
@@ -233,5 +233,3 @@ def test_reused_factorization_offers_large_cholmod_factors_a_nested_dissection(m
     again.data *= 2.0
     assert reused(again) is first and calls == [a.shape]  # same pattern: no new dissection
     np.testing.assert_allclose(2.0 * (a @ first.solve(rhs)), rhs, atol=1e-10)
-    with pytest.raises(ValueError, match="ordering"):
-        optim.ReusedFactorization("cholmod", ordering="nd")

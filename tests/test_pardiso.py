@@ -57,21 +57,27 @@ def test_an_indefinite_matrix_or_a_missing_diagonal_is_refused():
         pardiso.Pardiso(hole)
 
 
-def test_cholesky_and_auto_take_pardiso_from_its_size_on(monkeypatch):
+def test_cholesky_and_auto_take_pardiso_from_its_sizes_on(monkeypatch):
+    """PARDISO from PARDISO_FROM unknowns for a steady pattern (analysed once), from PARDISO_FRESH_FROM for one
+    factorisation or patterns analysed anew; CHOLMOD below, and where MKL is missing."""
     a = _spd(120, 6)
     up = sp.triu(a).tocsc()
-    assert isinstance(optim.factorize(a, "cholesky"), optim.Cholesky)  # below PARDISO_FROM: CHOLMOD
-    monkeypatch.setattr(optim, "PARDISO_FROM", 100)
     monkeypatch.setattr(optim, "CHOLMOD_FROM", 100)
-    assert isinstance(optim.factorize(a, "cholesky"), pardiso.Pardiso)
-    reused = optim.ReusedFactorization("auto")
+    monkeypatch.setattr(optim, "PARDISO_FROM", 100)
+    assert isinstance(optim.factorize(a, "cholesky"), optim.Cholesky)  # fresh: below PARDISO_FRESH_FROM
+    assert isinstance(optim.ReusedFactorization("auto")(up), optim.Cholesky)
+    reused = optim.ReusedFactorization("auto", steady=True)
     first = reused(up)
     assert isinstance(first, pardiso.Pardiso)
     again = up.copy()
     again.data *= 3.0
     assert reused(again) is first  # same pattern: numbers only
     np.testing.assert_allclose(3.0 * (a @ first.solve(np.ones(120))), np.ones(120), atol=1e-10)
+    monkeypatch.setattr(optim, "PARDISO_FRESH_FROM", 100)
+    assert isinstance(optim.factorize(a, "cholesky"), pardiso.Pardiso)
+    assert isinstance(optim.ReusedFactorization("auto")(up), pardiso.Pardiso)
     monkeypatch.setattr(pardiso, "available", lambda: False)  # no MKL: CHOLMOD, and a clear error if asked for
     assert isinstance(optim.factorize(a, "cholesky"), optim.Cholesky)
+    assert isinstance(optim.ReusedFactorization("auto", steady=True)(up), optim.Cholesky)
     with pytest.raises(RuntimeError, match="MKL"):
         optim.factorize(a, "pardiso")

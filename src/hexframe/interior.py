@@ -13,8 +13,9 @@ once per iteration, re-using the factorisation) when the Newton decrement says t
 or when a step the line search had to cut back barely lowered the merit (a crawl along an active curved
 constraint, which the model does not see; at ``mu_min`` the run then stops).
 Every constraint is in the matrix at every iteration, so its sparsity pattern never changes and the
-factorisation's analysis is done once (for a CHOLMOD factor of 10,000 unknowns or more, offered a
-nested-dissection ordering beside CHOLMOD's own: :func:`hexframe.optim.nested_dissection`). Second derivatives
+factorisation's analysis is done once (with ``solver="cholesky"``, PARDISO's from 10,000 unknowns on where MKL is
+installed; a CHOLMOD factor of that size is offered a nested-dissection ordering beside CHOLMOD's own:
+:class:`hexframe.optim.ReusedFactorization`, ``steady``). Second derivatives
 are left out, of the residuals (sum r_i d2r_i) and of the constraints (sum z_i d2c_i), unless the caller passes
 a positive semidefinite model of them (``curvature``, as G^T G); so convergence is linear where the residuals
 stay large or an active constraint is curved.
@@ -76,7 +77,7 @@ class IPSettings:
         "step", and reached one length (1e-7 mm) in 178 with "ratio". The lifted phase one and the
         tightening, whose merits are dominated by the barrier, keep "step" (with "ratio" the first stalled
         outside on the seed's D_R start and the second ran to its iteration cap)
-    solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "ldl", "cholmod")
+    solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "cholesky", "ldl", "cholmod", "pardiso")
     """
 
     max_iter: int = 200
@@ -181,7 +182,7 @@ def interior_point(
     phi = merit(r, s_lo, s_hi, mu)
     history = [cost]
     lam = cfg.lam0
-    factor = ReusedFactorization(cfg.solver, ordering="auto")  # the pattern never changes: worth a dissection
+    factor = ReusedFactorization(cfg.solver, steady=True)  # the pattern never changes
     gram = None
     reason, converged, it = "iteration limit", False, 0
     m = c.size

@@ -30,12 +30,16 @@ __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_
 
 DIRECT_SOLVERS = ("auto", "cholesky", "ldl", "cholmod", "pardiso", "lu")
 CHOLMOD_FROM = 10_000  # unknowns: "auto" uses a supernodal Cholesky from here on, qdldl's LDL^T below
-# unknowns from which "cholesky" (and "auto") takes MKL's PARDISO instead of CHOLMOD where MKL is installed; on
-# the relaxation's interior-point matrix a numerical factorisation took 27 ms against 91 ms at 19,461 unknowns and
-# 0.58 s against 2.3 s at 198,469, and 2.0 ms against 4.2 ms at 2,117, where its slower solve (2.2 ms against
-# 0.4) took the gain back
+# unknowns from which "cholesky" (and "auto") takes MKL's PARDISO instead of CHOLMOD where MKL is installed, for
+# a steady pattern (analysed once: the interior point). The relaxation's interior-point matrix: a numerical
+# factorisation took 27 ms against 91 ms at 19,461 unknowns, 0.55-0.58 s against 2.3 s at 198,469, and
+# 2.0-2.5 ms against 4.2-4.8 ms at 2,117 (its solve 1.0 ms against 0.4 there)
 PARDISO_FROM = 10_000
-# unknowns from which ReusedFactorization(ordering="auto") offers CHOLMOD a nested-dissection ordering; the
+# the same for factorisations analysed anew each time (the LM's, whose pattern follows the active terms): PARDISO's
+# analysis costs about three numerical factorisations. Rationalising hex 50 x 97 (30,000 unknowns, 70 analyses
+# in 70 steps) took 18.5 s with it against 17.0 s with CHOLMOD; hex 158 x 316 (301,467 unknowns) 112.6 against 182.7
+PARDISO_FRESH_FROM = 100_000
+# unknowns from which ReusedFactorization(steady=True) offers CHOLMOD a nested-dissection ordering; the
 # relaxation's interior-point matrix: numeric factorisation 0.125 -> 0.09 s at 19,461 unknowns (the dissection
 # 0.16 s, once), 4.2 -> 2.5 s at 198,469 (2.3 s once), no gain at 1,893
 METIS_FROM = 10_000
@@ -61,7 +65,7 @@ class LMSettings:
         ordering: exact, and 4.8x faster than "lu" on the thesis relaxation, 3.4 ms vs 16 ms per factorisation),
         "cholmod" (supernodal sparse Cholesky, exact: the fastest from ~1e4 unknowns on), "pardiso" (MKL's
         supernodal sparse Cholesky, where MKL is installed: 3-4x faster than CHOLMOD at 1e4-1e5 nodes),
-        "cholesky" (PARDISO from ``PARDISO_FROM`` unknowns on where MKL is installed, CHOLMOD otherwise), "auto"
+        "cholesky" (PARDISO from ``PARDISO_FRESH_FROM`` unknowns on where MKL is installed, CHOLMOD otherwise), "auto"
         (the default: "cholesky" from ``CHOLMOD_FROM`` free unknowns on, "ldl" below), "lu" (scipy's SuperLU,
         exact) or "cg" (Jacobi-preconditioned conjugate gradients, inexact; ignores ``dense_tail``)
     permc_spec : column ordering of the "lu" solver (scipy.sparse.linalg.splu); COLAMD was measured 45x faster
@@ -223,12 +227,14 @@ class Cholesky:
         return out.ravel() if b.ndim == 1 else out
 
 
-def _resolve(solver: str, n: int) -> str:
-    """The direct solver "auto" and "cholesky" stand for at ``n`` unknowns (others stand for themselves)."""
+def _resolve(solver: str, n: int, steady: bool = False) -> str:
+    """The direct solver "auto" and "cholesky" stand for at ``n`` unknowns (others stand for themselves), for a
+    pattern analysed once (``steady``) or anew each time."""
     if solver == "auto":
         solver = "cholesky" if n >= CHOLMOD_FROM else "ldl"
     if solver == "cholesky":
-        solver = "pardiso" if n >= PARDISO_FROM and pardiso.available() else "cholmod"
+        solver = "pardiso" if n >= (PARDISO_FROM if steady else PARDISO_FRESH_FROM) and pardiso.available() \
+            else "cholmod"
     if solver == "pardiso" and not pardiso.available():
         raise RuntimeError("solver 'pardiso': MKL's runtime library is not installed (pip install mkl)")
     return solver
@@ -237,7 +243,7 @@ def _resolve(solver: str, n: int) -> str:
 def factorize(a: sp.spmatrix, solver: str = "auto"):
     """A direct factorisation of the symmetric positive definite ``a`` (full matrix) with ``solve(b)``:
     ``"ldl"`` (:class:`LDL`), ``"cholmod"`` (:class:`Cholesky`), ``"pardiso"``
-    (:class:`hexframe.pardiso.Pardiso`), ``"lu"`` (SuperLU), ``"cholesky"`` (PARDISO from ``PARDISO_FROM``
+    (:class:`hexframe.pardiso.Pardiso`), ``"lu"`` (SuperLU), ``"cholesky"`` (PARDISO from ``PARDISO_FRESH_FROM``
     unknowns on where MKL is installed, CHOLMOD otherwise) or ``"auto"``: "cholesky" from ``CHOLMOD_FROM``
     unknowns on, LDL^T below it (faster there: no supernodes to gain, less overhead)."""
     if solver not in DIRECT_SOLVERS:
@@ -368,21 +374,20 @@ class ReusedFactorization:
     their analysis while the matrix keeps its pattern. ``solver``: "auto", "cholesky", "ldl", "cholmod",
     "pardiso" (read the upper triangle, see :attr:`upper`; see :class:`LMSettings`) or "lu" (SuperLU of the
     full matrix, ``permc_spec`` its column ordering).
-    ``ordering`` of a CHOLMOD factor: "amd" (CHOLMOD's own) or "auto", which from ``METIS_FROM`` unknowns on
-    also offers it a nested dissection (:func:`nested_dissection`; CHOLMOD keeps the better) — worth it where
-    the pattern never changes (the dissection costs about one factorisation), as in the interior point."""
+    ``steady``: the pattern never changes (as in the interior point), so a costlier analysis pays: "cholesky"
+    takes PARDISO from ``PARDISO_FROM`` unknowns on (not ``PARDISO_FRESH_FROM``), and a CHOLMOD factor from
+    ``METIS_FROM`` on is also offered a nested dissection (:func:`nested_dissection`, about one factorisation's
+    cost; CHOLMOD keeps the better of it and its own AMD)."""
 
-    def __init__(self, solver: str = "auto", permc_spec: str = "COLAMD", ordering: str = "amd"):
-        if ordering not in ("amd", "auto"):
-            raise ValueError(f"ReusedFactorization: unknown ordering {ordering!r}")
-        self.solver, self.permc_spec, self.ordering = solver, permc_spec, ordering
+    def __init__(self, solver: str = "auto", permc_spec: str = "COLAMD", steady: bool = False):
+        self.solver, self.permc_spec, self.steady = solver, permc_spec, bool(steady)
         self.upper = solver not in ("lu", "cg")
         self.factor: LDL | Cholesky | pardiso.Pardiso | None = None
 
     def __call__(self, a: sp.csc_matrix):
         """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
         if self.upper:
-            kind = _resolve(self.solver, a.shape[0])
+            kind = _resolve(self.solver, a.shape[0], self.steady)
             if self.factor is not None and _same_pattern(a, self.factor.pattern):
                 self.factor = self.factor.update(a)
             elif kind == "ldl":
@@ -390,7 +395,7 @@ class ReusedFactorization:
             elif kind == "pardiso":
                 self.factor = pardiso.Pardiso(a, upper=True)
             else:
-                metis = self.ordering == "auto" and a.shape[0] >= METIS_FROM
+                metis = self.steady and a.shape[0] >= METIS_FROM
                 self.factor = Cholesky(a, upper=True, ordering=nested_dissection(a) if metis else None)
             return self.factor
         options = {"SymmetricMode": True} if self.permc_spec == "MMD_AT_PLUS_A" else {}
