@@ -104,7 +104,8 @@ class Pardiso:
         if lib is None:
             raise RuntimeError("PARDISO: MKL's runtime library (libmkl_rt) is not installed")
         u = sp.csc_matrix(a if upper else sp.triu(a))
-        u.sort_indices()
+        if not u.has_sorted_indices:  # a sorted copy: the caller's matrix is left as it was
+            u = u.sorted_indices()
         n = u.shape[0]
         self.pattern = (u.indptr.copy(), u.indices.copy())
         # the same entries by rows (CSR of the upper triangle), and where each comes from in u.data
