@@ -271,6 +271,25 @@ def test_callback_and_report_serialisable():
     assert res.movement.shape == (frame.n_nodes,) and not res.movement.flags.writeable
 
 
+def test_report_names_the_linear_solvers_and_pardiso_needs_mkl(monkeypatch):
+    """The report says what factorised: LDL^T for the warm starts and CHOLMOD for the interior point at this
+    size; PARDISO for the interior point from optim.PARDISO_FROM unknowns where MKL is installed."""
+    from hexframe import optim, pardiso
+
+    srf = hf.load_surface("thesis")
+    frame = hf.tessellate(srf, cells=(4, 4))
+    res = hf.relax(frame, srf)
+    assert res.report["linear_solvers"] == {"warm_starts": "ldl", "interior_point": "cholmod"}
+    monkeypatch.setattr(optim, "PARDISO_FROM", 10)
+    moved = hf.relax(frame, srf)
+    expected = "pardiso" if pardiso.available() else "cholmod"
+    assert moved.report["linear_solvers"] == {"warm_starts": "ldl", "interior_point": expected}
+    np.testing.assert_allclose(moved.frame.uv, res.frame.uv, atol=1e-6)  # the same relaxation either way
+    monkeypatch.setattr(pardiso, "available", lambda: False)
+    with pytest.raises(hf.SettingsError, match="MKL"):
+        hf.relax(frame, srf, linear_solver="pardiso")
+
+
 # ------------------------------------------------------------------------------------------------ thesis case bars
 @pytest.mark.parametrize("boundary", ["fixed", "slide", "free"])
 def test_thesis_case_envelope_and_invariants(thesis, thesis_results, boundary):

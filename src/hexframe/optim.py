@@ -26,7 +26,7 @@ from . import pardiso
 
 __all__ = ["LMSettings", "LMResult", "LDL", "Cholesky", "factorize", "levenberg_marquardt", "check_jacobian",
            "stack_blocks", "DIRECT_SOLVERS", "GramMatrix", "ReusedFactorization", "ShiftedMatrix",
-           "nested_dissection"]
+           "nested_dissection", "resolve_solver"]
 
 DIRECT_SOLVERS = ("auto", "cholesky", "ldl", "cholmod", "pardiso", "lu")
 CHOLMOD_FROM = 10_000  # unknowns: "auto" uses a supernodal Cholesky from here on, qdldl's LDL^T below
@@ -227,7 +227,7 @@ class Cholesky:
         return out.ravel() if b.ndim == 1 else out
 
 
-def _resolve(solver: str, n: int, steady: bool = False) -> str:
+def resolve_solver(solver: str, n: int, steady: bool = False) -> str:
     """The direct solver "auto" and "cholesky" stand for at ``n`` unknowns (others stand for themselves), for a
     pattern analysed once (``steady``) or anew each time."""
     if solver == "auto":
@@ -248,7 +248,7 @@ def factorize(a: sp.spmatrix, solver: str = "auto"):
     unknowns on, LDL^T below it (faster there: no supernodes to gain, less overhead)."""
     if solver not in DIRECT_SOLVERS:
         raise ValueError(f"solver: expected one of {DIRECT_SOLVERS}, got {solver!r}")
-    solver = _resolve(solver, a.shape[0])
+    solver = resolve_solver(solver, a.shape[0])
     if solver == "lu":
         return splu(sp.csc_matrix(a), permc_spec="COLAMD")
     if solver == "pardiso":
@@ -387,7 +387,7 @@ class ReusedFactorization:
     def __call__(self, a: sp.csc_matrix):
         """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
         if self.upper:
-            kind = _resolve(self.solver, a.shape[0], self.steady)
+            kind = resolve_solver(self.solver, a.shape[0], self.steady)
             if self.factor is not None and _same_pattern(a, self.factor.pattern):
                 self.factor = self.factor.update(a)
             elif kind == "ldl":

@@ -28,13 +28,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import envelope as env
-from . import metrics
+from . import metrics, pardiso
 from .checks import angle_range, positive_int, positive_number
 from .errors import SettingsError
 from .frame import Frame
 from .interior import IPSettings, interior_point
 from .metrics import DEFAULT_ANGLES
-from .optim import LMResult, LMSettings, levenberg_marquardt
+from .optim import LMResult, LMSettings, levenberg_marquardt, resolve_solver
 
 __all__ = ["relax", "RelaxResult", "METHODS", "BOUNDARY_MODES", "held_parameters"]
 
@@ -444,7 +444,10 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         x = np.append(x, prob.scale)
         lower, upper = np.append(lower, 1e-9 * prob.scale), np.append(upper, np.inf)
     base = {"moved_nodes": int(prob.free.any(axis=1).sum()), "variables": prob.n_var,
-            "mu": float(x[-1]) if target is None else target}
+            "mu": float(x[-1]) if target is None else target,
+            "linear_solvers": {  # what factorises (or iterates) at this size, for the report
+                "warm_starts": solver if solver in ("cg", "lu") else resolve_solver(solver, prob.n_var),
+                "interior_point": resolve_solver(direct, prob.n_var, steady=True)}}
     if prob.n_var == 0:
         uv = prob.uv0
         return {**base, "uv": uv, "nodes": surface.evaluate(uv[:, 0], uv[:, 1]), "iterations": 0,
@@ -643,6 +646,8 @@ def relax(
     if linear_solver not in (None, "ldl", "cholmod", "pardiso", "lu", "cg"):
         raise SettingsError("linear_solver: expected 'ldl', 'cholmod', 'pardiso', 'lu', 'cg' or None, got "
                             f"{linear_solver!r}")
+    if linear_solver == "pardiso" and not pardiso.available():
+        raise SettingsError("linear_solver: 'pardiso' needs MKL, which is not installed here (pip install mkl)")
     tol = positive_number(tol, "tol")
     target = positive_number(target_length, "target_length", allow_none=True)
     margin = float(margin)
@@ -691,6 +696,7 @@ def relax(
         report["common_length"] = out["mu"]
         report["target_length"] = target
         report["worst_residuals"] = out["worst"]
+        report["linear_solvers"] = out["linear_solvers"]
         if not quality["ok"]:
             report["reason"] = f"{report['reason']}; quality envelope NOT met"
     report["seconds"] = time.perf_counter() - t0
