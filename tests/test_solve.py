@@ -561,3 +561,20 @@ def test_schedule_stage_ftol_is_honoured():
                            schedule=[(1.0, 50.0, False, 1.0)]).report["stages"][0]
     assert loose["reason"] == "relative decrease below ftol"
     assert loose["iterations"] < tight["iterations"]
+
+
+def test_report_names_the_lm_factorisation(monkeypatch):
+    """LDL^T at this size; PARDISO (where MKL is installed, CHOLMOD otherwise) once the size rule says so, to
+    the same lengths."""
+    from hexframe import optim, pardiso
+
+    srf = hf.load_surface("thesis")
+    frame = hf.tessellate(srf, cells=(6, 6))
+    small = hf.rationalize(frame, srf, lengths=2, tol=0.1, boundary="slide")
+    assert small.report["linear_solver"] == "ldl"
+    monkeypatch.setattr(optim, "CHOLMOD_FROM", 10)
+    monkeypatch.setattr(optim, "PARDISO_FRESH_FROM", 10)
+    big = hf.rationalize(frame, srf, lengths=2, tol=0.1, boundary="slide")
+    assert big.report["linear_solver"] == ("pardiso" if pardiso.available() else "cholmod")
+    assert big.report["converged"] == small.report["converged"]
+    np.testing.assert_allclose(big.targets, small.targets, atol=1e-3)

@@ -34,7 +34,7 @@ from .envelope import corner_triplets
 from .errors import SettingsError
 from .frame import Frame
 from .interior import IPSettings, interior_point
-from .optim import LMSettings, factorize, levenberg_marquardt
+from .optim import LMSettings, factorize, levenberg_marquardt, resolve_solver
 from .relax import held_parameters, relax
 from .solve_terms import (
     Terms,
@@ -401,7 +401,10 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
     z, polish_steps = _polish(prob, z, frame.struts, assignment, precision, repair, np.radians(margin))
     uvh, tg = prob.split(z)
     x, _ = positions(surface, uvh)
-    info = {"iterations": iters, "polish_steps": polish_steps, "stages": stages}
+    # what factorises the LM's damped normal equations at this size (their sparse block: the free targets are
+    # eliminated densely)
+    solver = resolve_solver("auto", int(prob.free_idx.size) - int(np.count_nonzero(~held_targets)))
+    info = {"iterations": iters, "polish_steps": polish_steps, "stages": stages, "linear_solver": solver}
     return x, uvh[:, :2].copy(), tg.copy(), assignment, info
 
 
@@ -463,7 +466,8 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     uvh, tg = prob.split(prob.full(z, res.x))
     x, _ = positions(surface, uvh)
     info = {"iterations": res.iterations, "reason": res.reason, "offset_max_before": float(np.abs(z[2:3 * n:3]).max()),
-            "offset_max_after": float(np.abs(uvh[:, 2]).max())}
+            "offset_max_after": float(np.abs(uvh[:, 2]).max()),
+            "linear_solver": resolve_solver(settings.solver, zr.size, steady=True)}
     return x, uvh[:, :2].copy(), tg.copy(), info
 
 
