@@ -148,7 +148,8 @@ def interior_point(
         ``y = z_lo - z_hi`` (m,))
     values : callable, optional
         ``values(x) -> (r, c)``, the same values as ``fun`` without Jacobians: the line search's trial points
-        use it (worth it where steps are often cut back), and ``fun`` runs once at the accepted point
+        after the first use it (worth it where steps are often cut back), and ``fun`` runs at the accepted
+        point if it was one of them
 
     Returns
     -------
@@ -237,10 +238,11 @@ def interior_point(
             if neg.any():
                 alpha = min(alpha, float(np.min(-cfg.tau * s[neg] / ds[neg])))
         accepted = False
-        for _ in range(40):
+        for trial in range(40):
             x_new = np.clip(x + alpha * dx, lo, hi)
             step = x_new - x
-            if values is None:
+            full = values is None or trial == 0  # the first trial is usually taken: with its Jacobians
+            if full:
                 r_new, jac_new, c_new, a_new = fun(x_new)
             else:
                 r_new, c_new = values(x_new)
@@ -254,7 +256,7 @@ def interior_point(
         if not accepted:
             reason, converged = "no decrease possible along the Newton step (working precision)", True
             break
-        if values is not None:
+        if not full:
             r_new, jac_new, c_new, a_new = fun(x_new)
         if cfg.damping == "ratio":  # the model's decrease for alpha dx: (H + lam D) dx = -grad gives dx^T H dx
             gdx = -float(grad @ dx)

@@ -298,6 +298,17 @@ class _Problem:
         r_len, j_len = self._lengths(x, d)
         return (r_len, j_len, *self._envelope(d))
 
+    def constrained_values(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """r and c of :meth:`constrained` without their Jacobians, the same values bit for bit (the interior
+        point's line-search trials: a free boundary's steps were cut back ~5 times per iteration)."""
+        uv = self.uv(x)
+        s = self.surface.evaluate(uv[:, 0], uv[:, 1], clamp=True)
+        length = metrics.lengths(s, self.struts)
+        r_len = self.scale * (length / float(x[-1]) - 1.0) if self.target is None else length - self.target
+        theta, _ = env.angle_terms(s, self.tri_angle, gradients=False)
+        turn, _ = env.turn_terms(uv, self.tri_turn, gradients=False)
+        return r_len, np.concatenate([theta, turn])
+
     def _envelope(self, d: dict[str, Any]) -> tuple[np.ndarray, sp.csr_matrix]:
         """c = [node angles (k,), corner turns (6c,)] and dc/dx from a :meth:`_measure` dict."""
         g_ang = env.chain_to_uv(d["g_ang"], self.tri_angle, d["su"], d["sv"])
@@ -485,7 +496,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
         # plane) is left where it is
         res = interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper,
                              settings=ip_settings("ratio"), callback=progress(total),
-                             curvature=lambda z, y: prob.curvature(z))
+                             curvature=lambda z, y: prob.curvature(z), values=prob.constrained_values)
         record(res, "equalize", None)
         return res
 
