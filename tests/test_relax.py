@@ -368,3 +368,20 @@ def test_a_crawling_interior_point_lowers_mu_instead_of_running_to_its_cap(thesi
     res = hf.relax(frame, srf, "equalize", "fixed", warm_starts=(9.0,))
     assert res.report["iterations"] <= 200
     assert res.report["envelope_ok"] and res.report["after"]["std"] <= 3.3
+
+
+@pytest.mark.parametrize("boundary,target", [("fixed", None), ("free", None), ("slide", 47.0)])
+def test_constrained_values_are_the_constrained_values_bit_for_bit(thesis, boundary, target):
+    """The interior point's line search mixes the two: any difference would change its path."""
+    import importlib
+
+    relax_mod = importlib.import_module("hexframe.relax")
+    srf, frame = thesis
+    prob = relax_mod._problem(frame, srf, relax_mod.held_parameters(frame, srf, boundary), (60.0, 165.0), target,
+                              0.5)
+    x = prob.uv0[prob.free] + np.random.default_rng(1).uniform(-1e-3, 1e-3, int(prob.free.sum()))
+    if target is None:
+        x = np.append(x, 1.01 * prob.scale)
+    r, _, c, _ = prob.constrained(x)
+    r2, c2 = prob.constrained_values(x)
+    assert np.array_equal(r, r2) and np.array_equal(c, c2)
