@@ -9,7 +9,7 @@ import numpy as np
 
 import hexframe as hf
 from common import emit, peak_rss_mb, quick, reference_note
-from hexframe import optim, pardiso
+from hexframe import optim
 from hexframe.interior import IPSettings, interior_point
 
 relax_mod = importlib.import_module("hexframe.relax")  # the module (hexframe.relax is the function)
@@ -33,8 +33,7 @@ def _interior_iteration(srf, frame) -> tuple[float, int, str] | None:
         interior_point(prob.constrained, x, *prob.constraint_bounds(), lower=lower, upper=upper, settings=settings,
                        curvature=lambda z, y: prob.curvature(z))
         times.append(time.perf_counter() - t0)
-    kind = "PARDISO" if prob.n_var >= optim.PARDISO_FROM and pardiso.available() else "CHOLMOD"
-    return (times[1] - times[0]) / 5.0, prob.n_var, kind
+    return (times[1] - times[0]) / 5.0, prob.n_var, optim.resolve_solver("cholesky", prob.n_var, steady=True).upper()
 
 
 def _thesis_case(srf) -> None:

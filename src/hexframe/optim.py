@@ -387,10 +387,10 @@ class ReusedFactorization:
     def __call__(self, a: sp.csc_matrix):
         """Factorise ``a``: its upper triangle when :attr:`upper`, else the full matrix."""
         if self.upper:
-            kind = resolve_solver(self.solver, a.shape[0], self.steady)
             if self.factor is not None and _same_pattern(a, self.factor.pattern):
-                self.factor = self.factor.update(a)
-            elif kind == "ldl":
+                return self.factor.update(a)
+            kind = resolve_solver(self.solver, a.shape[0], self.steady)
+            if kind == "ldl":
                 self.factor = LDL(a, upper=True)
             elif kind == "pardiso":
                 self.factor = pardiso.Pardiso(a, upper=True)

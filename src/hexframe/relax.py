@@ -457,7 +457,7 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     base = {"moved_nodes": int(prob.free.any(axis=1).sum()), "variables": prob.n_var,
             "mu": float(x[-1]) if target is None else target,
             "linear_solvers": {  # what factorises (or iterates) at this size, for the report
-                "warm_starts": solver if solver in ("cg", "lu") else resolve_solver(solver, prob.n_var),
+                "warm_starts": resolve_solver(solver, prob.n_var),
                 "interior_point": resolve_solver(direct, prob.n_var, steady=True)}}
     if prob.n_var == 0:
         uv = prob.uv0
