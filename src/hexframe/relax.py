@@ -45,7 +45,9 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
-_PENALTY_WEIGHTS = (0.3, 1.0, 3.0, 10.0)  # warm start: weights of the exterior envelope penalty, in turn
+# warm start: weights of the exterior envelope penalty, in turn. One light stage: the heavier ones (1, 3, 10)
+# cost 33 of 76 LM iterations at 1e5 nodes (50 s) and bought the interior point 5 iterations (docs/relax.md)
+_PENALTY_WEIGHTS = (0.3,)
 _FEASIBILITY_FTOL = 1e-6  # the feasibility phase's stall test (ftol 1e-3 stopped it short on hex 30 x 15 free)
 # iterations at most of the feasibility hinges before the lifted phase takes over (the thesis case needs 11-15;
 # from a nudged slide result they once crawled through all 300 of the budget, still outside)
@@ -531,8 +533,8 @@ def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max
     if not feasible:
         reason, converged = "could not reach the quality envelope (the feasibility phases stalled)", False
     else:
-        # 2. warm starts: from the start, equal lengths under an exterior envelope penalty of rising weight (it
-        # may end slightly outside); then 0.9 of the way to the furthest point towards it on the segment from the
+        # 2. warm starts: from the start, equal lengths under an exterior envelope penalty (it may end slightly
+        # outside); then 0.9 of the way to the furthest point towards it on the segment from the
         # feasible point that is still strictly inside. The interior point alone, from the feasible point, took
         # 60-200 iterations for results no better on the whole (docs/relax.md). Each margin in warm_starts is
         # one attempt with its own iteration budget; the feasible result with the most equal lengths is kept.
