@@ -45,9 +45,10 @@ BOUNDARY_MODES = ("fixed", "slide", "free")
 
 _DIRECT_LIMIT = 5_000  # unknowns: above this the damped normal equations are solved by CG, not sparse LU
 _CG_RTOL = 3e-2  # relative residual of the inexact (CG) steps: 1e-3 costs twice the time for the same progress
-# warm start: weights of the exterior envelope penalty, in turn. One light stage: the heavier ones (1, 3, 10)
-# cost 33 of 76 LM iterations at 1e5 nodes (50 s) and bought the interior point 5 iterations (docs/relax.md)
-_PENALTY_WEIGHTS = (0.3,)
+# warm start: weights of the exterior envelope penalty, in turn. One stage: (0.3, 1, 3, 10) spent 33 of 76 LM
+# iterations at 1e5 nodes (50 s) on the heavier three for 5 interior-point iterations; a lighter single weight
+# (0.2, 0.3) let the thesis case's free boundary shrink the frame to half its strut length (docs/relax.md)
+_PENALTY_WEIGHTS = (0.5,)
 _FEASIBILITY_FTOL = 1e-6  # the feasibility phase's stall test (ftol 1e-3 stopped it short on hex 30 x 15 free)
 # iterations at most of the feasibility hinges before the lifted phase takes over (the thesis case needs 11-15;
 # from a nudged slide result they once crawled through all 300 of the budget, still outside)
