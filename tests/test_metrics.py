@@ -270,6 +270,29 @@ def test_planarity_known_and_against_loop():
     assert metrics.planarity(frame.nodes, np.zeros((0, 6), int)).shape == (0,)
 
 
+# ---------------------------------------------------------------------- cell areas
+def test_cell_areas_known_and_against_loop():
+    # a regular hexagon of side r has area 3 sqrt(3) / 2 r^2, in any position
+    rot = np.linalg.qr(np.random.default_rng(7).normal(size=(3, 3)))[0]
+    hexagon = _hexagon(50.0) @ rot.T + [10.0, -3.0, 8.0]
+    assert metrics.cell_areas(hexagon, np.arange(6)[None])[0] == pytest.approx(1.5 * math.sqrt(3.0) * 2500.0,
+                                                                             rel=1e-12)
+    # the regular honeycomb: every cell the same, and the sum scales with the square of the lengths
+    frame, _ = regular_honeycomb()
+    areas = metrics.cell_areas(frame.nodes, frame.cells)
+    np.testing.assert_allclose(areas, 1.5 * math.sqrt(3.0) * 100.0**2, rtol=1e-12)
+    assert metrics.cell_areas(0.5 * frame.nodes, frame.cells).sum() == pytest.approx(0.25 * areas.sum(), rel=1e-12)
+    # a curved frame against a loop: the vector area as the sum of a triangle fan about the cell's mean point
+    frame = hf.tessellate(examples.thesis(), layout="thesis", num=20)
+    slow = []
+    for cell in frame.cells:
+        p = frame.nodes[cell]
+        c = p.mean(axis=0)
+        slow.append(np.linalg.norm(sum(np.cross(p[i] - c, p[(i + 1) % 6] - c) for i in range(6))) / 2.0)
+    np.testing.assert_allclose(metrics.cell_areas(frame.nodes, frame.cells), slow, rtol=1e-12)
+    assert metrics.cell_areas(frame.nodes, np.zeros((0, 6), int)).shape == (0,)
+
+
 # ---------------------------------------------------------------------- cell validity
 def _segments_cross_slow(p1, p2, q1, q2):
     def orient(a, b, c):

@@ -1,4 +1,5 @@
-"""Measures of a frame: strut lengths and their variations, deviation, node angles, planarity, cell validity.
+"""Measures of a frame: strut lengths and their variations, deviation, node angles, planarity, cell areas,
+cell validity.
 
 Pure functions over arrays. Lengths are in the surface's units (mm by default), angles in degrees.
 """
@@ -23,6 +24,7 @@ __all__ = [
     "node_struts",
     "node_angles",
     "planarity",
+    "cell_areas",
     "cell_validity",
     "quality",
     "DEFAULT_ANGLES",
@@ -164,6 +166,16 @@ def planarity(nodes: np.ndarray, cells: np.ndarray) -> np.ndarray:
     _, _, vt = np.linalg.svd(p, full_matrices=False)
     normal = vt[:, -1, :]
     return np.abs(np.einsum("cij,cj->ci", p, normal)).max(axis=1)
+
+
+def cell_areas(nodes: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """(c,) area of each cell's polygon, in surface units squared: the norm of its vector area
+    ``1/2 sum p_i x p_(i+1)``, exact for a planar cell and never more than the area of a curved one's spanning
+    surface. Their sum is how much of the surface a frame covers (a free boundary can shrink it)."""
+    if cells.shape[0] == 0:
+        return np.zeros(0)
+    p = nodes[cells]  # (c, 6, 3)
+    return 0.5 * np.linalg.norm(np.cross(p, np.roll(p, -1, axis=1)).sum(axis=1), axis=1)
 
 
 def _segments_cross(p1, p2, q1, q2) -> np.ndarray:

@@ -678,10 +678,12 @@ def _auto_lengths(relaxed, srf, s, callback, search):
     return tried[hi]
 
 
-def _length_block(lengths: np.ndarray, tol: float) -> dict[str, Any]:
-    st = metrics.length_stats(lengths, tol)
+def _length_block(frame: Frame, tol: float) -> dict[str, Any]:
+    """A frame's strut-length figures at ``tol`` and its cells' total area (mm^2)."""
+    st = metrics.length_stats(metrics.strut_lengths(frame), tol)
     return {"variations": int(st["variations"]), "distinct": int(st["distinct"]), "mean": float(st["mean"]),
-            "std": float(st["std"]), "min": float(st["min"]), "max": float(st["max"])}
+            "std": float(st["std"]), "min": float(st["min"]), "max": float(st["max"]),
+            "cell_area": float(metrics.cell_areas(frame.nodes, frame.cells).sum())}
 
 
 def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -693,11 +695,10 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
     if check is None:
         check = assess(r.final, r.surface, r.targets, r.assignment, s.tol, s.angles)
     q = check["quality"]
-    final_lengths = metrics.strut_lengths(r.final)
     counts = np.bincount(r.assignment, minlength=r.targets.size)
     disp = metrics.displacement(r.final.nodes, r.relaxed.nodes)
     types = node_types(r.final, s.node_tol)
-    rat = _length_block(final_lengths, s.tol)
+    rat = _length_block(r.final, s.tol)
     rat.update({
         "lengths": r.targets.tolist(),
         "labels": class_labels(r.targets.size),
@@ -721,12 +722,12 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
         "reason": str(r.rationalize_report.get("reason", "")),
     })
     relax_q = metrics.quality(r.relaxed, r.surface, s.angles)
-    relaxed = _length_block(metrics.strut_lengths(r.relaxed), s.tol)
+    relaxed = _length_block(r.relaxed, s.tol)
     relaxed.update({"node_angle_min": relax_q["angle_min"], "node_angle_max": relax_q["angle_max"],
                     "converged": bool(r.relax_report.get("converged", s.relax == "none")),
                     "reason": str(r.relax_report.get("reason", "not relaxed" if s.relax == "none" else ""))})
     init_q = metrics.quality(r.initial, r.surface, s.angles)
-    initial = _length_block(metrics.strut_lengths(r.initial), s.tol)
+    initial = _length_block(r.initial, s.tol)
     initial.update({"node_angle_min": init_q["angle_min"], "node_angle_max": init_q["angle_max"]})
     flags = []
     if check["out_of_tolerance"]:

@@ -113,6 +113,18 @@ class Progress:
         return step
 
 
+def _areas(initial: dict, relaxed: dict, final: dict) -> str:
+    """The cells' total area drawn, relaxed and final (m^2), the last two as shares of the drawn one: a free
+    boundary may shrink a frame to a fraction of the surface it was drawn on."""
+    drawn = initial["cell_area"]
+
+    def share(a: float) -> str:
+        return f" ({100.0 * a / drawn:.0f} %)" if drawn > 0 else ""
+
+    return (f"drawn {drawn / 1e6:.3g} m2, relaxed {relaxed['cell_area'] / 1e6:.3g} m2{share(relaxed['cell_area'])}, "
+            f"final {final['cell_area'] / 1e6:.3g} m2{share(final['cell_area'])}")
+
+
 def closing_table(summary: dict, folder) -> str:
     """The key figures of a run, as printed after ``hexframe run`` and ``hexframe report``."""
     r, i, x = summary["rationalized"], summary["initial"], summary["relaxed"]
@@ -144,6 +156,7 @@ def closing_table(summary: dict, folder) -> str:
         ("max length error", f"{n(r['max_length_error'], 3)} mm (tolerance {tol:g} mm), "
                              f"{summary['struts'] - r['out_of_tolerance']} of {summary['struts']} struts within"),
         ("deviation mean / max", f"{n(r['deviation_mean'], 3)} / {n(r['deviation_max'], 3)} mm"),
+        ("cell area", _areas(i, x, r)),
         ("node angles", f"{n(r['node_angle_min'], 1)} .. {n(r['node_angle_max'], 1)} deg, "
                         f"{r['inverted_cells']} inverted cells"),
         ("node types", str(summary["node_types"])),
