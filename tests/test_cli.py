@@ -50,6 +50,9 @@ def test_run_writes_every_output_and_reports(tmp_path, capsys):
     # K = 3 asked; the num = 12 slide relaxation already gives one length (std 8e-7 mm), which needs one target
     assert len(s["rationalized"]["lengths"]) == 1 and s["rationalized"]["merged_targets"] == 0
     assert "strut lengths (K=1)" in stdout and "(3 asked: the frame needs fewer)" in stdout
+    drawn, relaxed, final = (s[k]["cell_area"] for k in ("initial", "relaxed", "rationalized"))
+    assert drawn > 0 and f"cell area               drawn {drawn / 1e6:.3g} m2, relaxed {relaxed / 1e6:.3g} m2 " \
+        f"({100 * relaxed / drawn:.0f} %), final {final / 1e6:.3g} m2 ({100 * final / drawn:.0f} %)" in stdout
 
 
 def test_json_summary_on_stdout(tmp_path, capsys):

@@ -315,6 +315,22 @@ def test_thesis_case_quality_bar(thesis_results, boundary, std_bar, var_bar):
     assert after["std"] <= std_bar and after["variations"] <= var_bar
 
 
+def test_report_gives_the_cells_area_and_a_free_boundary_shrinks_it(thesis, thesis_results):
+    """before / after carry the cells' total area; the fixed boundary keeps the drawn frame's extent (within a
+    few per cent), the free one reaches one length by shrinking (measured: 46.02 mm struts against a drawn mean
+    of 51.12 mm, 86 % of the drawn area)."""
+    srf, frame = thesis
+    drawn = float(metrics.cell_areas(frame.nodes, frame.cells).sum())
+    for boundary, res in thesis_results.items():
+        rep = res.report
+        assert rep["before"]["cell_area"] == pytest.approx(drawn, rel=1e-12)
+        assert rep["after"]["cell_area"] == pytest.approx(
+            float(metrics.cell_areas(res.frame.nodes, res.frame.cells).sum()), rel=1e-12)
+        if boundary == "fixed":
+            assert rep["after"]["cell_area"] == pytest.approx(drawn, rel=0.05)
+    assert thesis_results["free"].report["after"]["cell_area"] < 0.95 * drawn
+
+
 def test_thesis_case_fixed_reaches_measured_figures(thesis_results):
     """Fixed boundary: 3.235 mm / 155 variations measured (docs/relax.md); the variations bar (<= 200) is met.
     Other margins, schedules and a different LDL^T ordering gave up to 3.73 mm, hence the 3.8 mm bound."""
