@@ -73,7 +73,8 @@ def test_version_help_and_unknown_command(capsys):
         main(["run", "--help"])
     text = capsys.readouterr().out
     for opt in ("--cells", "--strut-length", "--layout", "--num", "--relax", "--boundary", "--lengths", "--cluster",
-                "--method", "--tol", "--angles", "--out", "--force", "--quiet", "--json", "--surface-name"):
+                "--method", "--tol", "--angles", "--out", "--force", "--quiet", "--json", "--surface-name",
+                "--free-scale", "--no-tighten"):
         assert opt in text
 
 
@@ -333,6 +334,27 @@ def test_auto_lengths_with_a_fixed_boundary_starts_where_the_immovable_struts_al
     tried = [e["lengths"] for e in s["lengths_search"]]
     assert need > 1 and tried[0] == need and min(tried) == need
     assert rc == 0 and s["ok"]  # measured: K = 6, 7, 8 miss, 9 succeeds
+
+
+def test_free_boundary_keeps_the_frames_scale_unless_asked(tmp_path, capsys):
+    """The thesis surface's default hex frame with a free boundary: by default the relaxation holds the mean
+    strut length at the drawn one's, so the frame keeps its extent (measured: one length of 56.04 mm, 97 % of
+    the drawn cell area); --free-scale lets it shrink to one length (25.82 mm, 24 %)."""
+    argv = ["run", "--layout", "hex", "--boundary", "free", "--quiet"]
+    rc_keep, _, _ = _run(capsys, *argv, "--out", str(tmp_path / "keep"))
+    rc_free, _, _ = _run(capsys, *argv, "--free-scale", "--out", str(tmp_path / "free"))
+    keep, free = _summary(tmp_path / "keep"), _summary(tmp_path / "free")
+    assert rc_keep == rc_free == 0
+    assert keep["settings"]["keep_scale"] is True and free["settings"]["keep_scale"] is False
+    for s in (keep, free):
+        assert s["ok"] and s["initial"]["cell_area"] > 0
+    share = {name: s["relaxed"]["cell_area"] / s["initial"]["cell_area"] for name, s in (("keep", keep),
+                                                                                          ("free", free))}
+    assert share["keep"] > 0.9 and share["free"] < 0.5
+    assert keep["relaxed"]["mean"] == pytest.approx(keep["initial"]["mean"], rel=1e-3)
+    assert keep["rationalized"]["cell_area"] > 0.9 * keep["initial"]["cell_area"]
+    with pytest.raises(hf.SettingsError, match="keep scale"):
+        resolve_settings(hf.load_surface("thesis"), Settings(keep_scale="yes"))
 
 
 def test_no_tighten_keeps_nodes_off_the_surface_and_the_default_spends_the_tolerance(tmp_path, capsys):

@@ -101,6 +101,13 @@ class Settings:
         Let the rationalisation spend the tolerance on the surface where exact lengths would hold nodes off it
         (:func:`hexframe.rationalize`'s ``tighten``); False keeps the lengths as close to the targets as the
         solve brings them.
+    keep_scale : bool
+        With a free boundary and the ``equalize`` relaxation, hold the relaxation's mean strut length at the
+        drawn frame's (:func:`hexframe.relax`'s ``target_length``) and start the rationalisation from that
+        relaxation (``relaxed_start=False``): the frame keeps about its drawn extent. False lets the mean
+        length go free, and a free frame then reaches one length by shrinking onto part of the surface (the
+        built-in thesis surface's default hex frame: to 24 % of its drawn cell area; held, 97 %). Fixed and
+        sliding boundaries hold the extent themselves; this setting does not change them.
     """
 
     layout: str | None = None
@@ -116,6 +123,7 @@ class Settings:
     angles: tuple[float, float] = (60.0, 165.0)
     node_tol: float = 0.5
     tighten: bool = True
+    keep_scale: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -204,6 +212,7 @@ def resolve_settings(surface: NurbsSurface, settings: Settings) -> Settings:
         angles=(lo, hi),
         node_tol=positive_number(s.node_tol, "node tolerance"),
         tighten=_flag(s.tighten, "tighten"),
+        keep_scale=_flag(s.keep_scale, "keep scale"),
     )
 
 
@@ -480,15 +489,24 @@ def _relax(frame: Frame, surface: NurbsSurface, s: Settings, callback) -> tuple[
     from .relax import relax
 
     boundary = "fixed" if s.relax == "thesis" else s.boundary  # the seed's D_R() rule keeps the boundary fixed
-    res = relax(frame, surface, method=s.relax, boundary=boundary, angles=s.angles, tol=s.tol, callback=callback)
+    target = float(metrics.strut_lengths(frame).mean()) if _holds_scale(s) else None
+    res = relax(frame, surface, method=s.relax, boundary=boundary, angles=s.angles, tol=s.tol, callback=callback,
+                target_length=target)
     return res.frame, dict(res.report)
+
+
+def _holds_scale(s: Settings) -> bool:
+    """Whether the run holds a free frame's mean strut length at the drawn one's (``Settings.keep_scale``)."""
+    return s.keep_scale and s.boundary == "free" and s.relax == "equalize"
 
 
 def _rationalize(frame: Frame, surface: NurbsSurface, s: Settings, k: int, callback):
     from .solve import rationalize
 
+    # holding the scale: from the relaxation held at the drawn mean length, not from rationalize's own free one
     return rationalize(frame, surface, lengths=k, tol=s.tol, boundary=s.boundary, method=s.method,
-                       cluster=s.cluster, angles=s.angles, callback=callback, tighten=s.tighten)
+                       cluster=s.cluster, angles=s.angles, callback=callback, tighten=s.tighten,
+                       relaxed_start=False if _holds_scale(s) else None)
 
 
 # targets closer than this are one stock length: the cut list prints 4 decimals (mm), and at 1e-6 two targets

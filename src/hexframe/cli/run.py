@@ -49,6 +49,9 @@ def parser() -> Parser:
                    help="do not spend the length tolerance on bringing nodes onto the surface where exact lengths "
                         "would hold them off it (lengths then stay as close to the targets as the solve brings "
                         "them)")
+    g.add_argument("--free-scale", action="store_true",
+                   help="with --boundary free, let the mean strut length go free: one length comes cheaper, but "
+                        "the frame shrinks onto part of the surface (default: held at the drawn frame's)")
     g.add_argument("--node-tol", type=positive_float, default=0.5, metavar="DEG",
                    help="angular tolerance for node types, degrees (default 0.5)")
     g = p.add_argument_group("output")
@@ -68,7 +71,7 @@ def main(argv: list[str]) -> int:
     settings = Settings(layout=a.layout, num=a.num, cells=None if a.cells is None else tuple(a.cells),
                         strut_length=a.strut_length, relax=a.relax, boundary=a.boundary, lengths=a.lengths,
                         cluster=a.cluster, method=a.method, tol=a.tol, angles=tuple(a.angles), node_tol=a.node_tol,
-                        tighten=not a.no_tighten)
+                        tighten=not a.no_tighten, keep_scale=not a.free_scale)
     progress = Progress(enabled=not a.quiet)
     return write_and_print(
         lambda: run(a.surface, settings, surface_name=a.surface_name, surface_index=a.surface_index,
