@@ -181,14 +181,17 @@ def test_a_free_relaxation_that_does_not_fit_leaves_the_passes_to_the_input(thes
 
 def test_relaxed_start_true_relaxes_first_for_any_k(thesis):
     """``relaxed_start=True``: the first pass starts from the input relaxed whatever K and the boundary (the seed
-    grid at num = 30, K = 3 slide: measured 1.95 s against 2.84 s from the grid); the default leaves this input
-    (its first pass succeeds) as it is."""
+    grid at num = 30, K = 3 slide: measured 1.95 s against 2.84 s from the grid); the default starts its first
+    pass from this input itself (which succeeds with most BLAS kernels; with OpenBLAS's Prescott kernels it
+    misses and the second pass starts from the relaxation, as a missed first pass from outside the envelope
+    asks)."""
     f = hf.tessellate(thesis, layout="thesis", num=30)
     rat = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide", relaxed_start=True)
     rep = rat.report
     assert rep["relaxed_start"]["from_pass"] == 1 and rat.converged, rep["reason"]
     assert rep["iterations"] > rep["relaxed_start"]["iterations"] > 0
-    assert hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide").report["relaxed_start"] is None
+    default = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide").report["relaxed_start"]
+    assert default is None or default["from_pass"] >= 2
 
 
 def test_positions_offset_along_normal(thesis):
