@@ -348,11 +348,17 @@ def test_thesis_k3_slide_quality_bar(thesis, seed_frame):
     assert 60.0 <= rep["angle_min"] and rep["angle_max"] <= 165.0
     q = rep["quality"]
     assert q["inverted_cells"] == 0 and q["self_intersecting_cells"] == 0 and q["outside_domain"] == 0
+    # the cells' total area, of the input and of the result; a sliding boundary keeps the extent (101 % measured)
+    area = lambda fr: float(hf.metrics.cell_areas(fr.nodes, fr.cells).sum())  # noqa: E731
+    assert rep["cell_area_start"] == pytest.approx(area(seed_frame), rel=1e-12)
+    assert rep["cell_area"] == pytest.approx(area(rat.frame), rel=1e-12)
+    assert rep["cell_area"] == pytest.approx(rep["cell_area_start"], rel=0.05)
 
 
 def test_thesis_k1_free_quality_bar(thesis, seed_frame):
-    """One strut length for the whole frame, as `hexframe run --boundary free --lengths 1` does it: relax with a
-    free boundary (std 0.003 mm), then solve onto one target; measured: exact and on the surface (docs)."""
+    """One strut length for the whole frame, as `hexframe run --boundary free --lengths 1 --free-scale` does it:
+    relax with a free boundary (std 0.003 mm), then solve onto one target; measured: exact and on the surface
+    (docs)."""
     relaxed = hf.relax(seed_frame, thesis, "equalize", "free").frame
     rat = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="free")
     rep = rat.report
