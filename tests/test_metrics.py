@@ -290,6 +290,7 @@ def test_cell_areas_known_and_against_loop():
         c = p.mean(axis=0)
         slow.append(np.linalg.norm(sum(np.cross(p[i] - c, p[(i + 1) % 6] - c) for i in range(6))) / 2.0)
     np.testing.assert_allclose(metrics.cell_areas(frame.nodes, frame.cells), slow, rtol=1e-12)
+    assert metrics.cell_area(frame) == pytest.approx(sum(slow), rel=1e-12)  # the frame's total
     assert metrics.cell_areas(frame.nodes, np.zeros((0, 6), int)).shape == (0,)
 
 

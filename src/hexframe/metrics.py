@@ -25,6 +25,7 @@ __all__ = [
     "node_angles",
     "planarity",
     "cell_areas",
+    "cell_area",
     "cell_validity",
     "quality",
     "DEFAULT_ANGLES",
@@ -176,6 +177,11 @@ def cell_areas(nodes: np.ndarray, cells: np.ndarray) -> np.ndarray:
         return np.zeros(0)
     p = nodes[cells]  # (c, 6, 3)
     return 0.5 * np.linalg.norm(np.cross(p, np.roll(p, -1, axis=1)).sum(axis=1), axis=1)
+
+
+def cell_area(frame: Frame) -> float:
+    """The total of ``frame``'s :func:`cell_areas`, in its units squared."""
+    return float(cell_areas(frame.nodes, frame.cells).sum())
 
 
 def _segments_cross(p1, p2, q1, q2) -> np.ndarray:

@@ -701,7 +701,7 @@ def _length_block(frame: Frame, tol: float) -> dict[str, Any]:
     st = metrics.length_stats(metrics.strut_lengths(frame), tol)
     return {"variations": int(st["variations"]), "distinct": int(st["distinct"]), "mean": float(st["mean"]),
             "std": float(st["std"]), "min": float(st["min"]), "max": float(st["max"]),
-            "cell_area": float(metrics.cell_areas(frame.nodes, frame.cells).sum())}
+            "cell_area": metrics.cell_area(frame)}
 
 
 def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -576,7 +576,7 @@ def _summary(frame: Frame, tol: float) -> dict[str, Any]:
     finite = np.isfinite(ang)
     out["angle_min"] = float(np.nanmin(ang)) if finite.any() else float("nan")
     out["angle_max"] = float(np.nanmax(ang)) if finite.any() else float("nan")
-    out["cell_area"] = float(metrics.cell_areas(frame.nodes, frame.cells).sum())  # how much surface it covers
+    out["cell_area"] = metrics.cell_area(frame)  # how much surface it covers
     return out
 
 

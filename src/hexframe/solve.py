@@ -523,8 +523,8 @@ def _report(frame0: Frame, frame: Frame, surface, targets, assignment, tol, angl
         "deviation_max": float(dev.max()),
         "displacement": metrics.displacement(frame.nodes, frame0.nodes),
         # the cells' total area, at the start and now: a free boundary may shrink the frame
-        "cell_area_start": float(metrics.cell_areas(frame0.nodes, frame0.cells).sum()),
-        "cell_area": float(metrics.cell_areas(frame.nodes, frame.cells).sum()),
+        "cell_area_start": metrics.cell_area(frame0),
+        "cell_area": metrics.cell_area(frame),
         "angle_min": q["angle_min"],
         "angle_max": q["angle_max"],
         "quality": q,
