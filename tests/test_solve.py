@@ -134,10 +134,14 @@ def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input
     assert rep["relaxed_start"]["from_pass"] == 2 and rep["relaxed_start"]["envelope_ok"]
     assert rep["best_pass"] == 2 and rat.converged, rep["reason"]
     assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3 and rep["quality"]["ok"]
-    # from an input inside the envelope a missed pass is followed by one from its own result, as before
+    # from an input inside the envelope a missed pass is followed by the interior-point pass from the input
+    # (hexframe.solve_lifted), not by a relaxation: K = 1 with a sliding boundary, the first pass capped at 10
+    # iterations (measured before that pass existed: two passes, both missing)
     relaxed = hf.relax(seed_frame, thesis, "equalize", "slide").frame
     short = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="slide", max_iter=10, restarts=1).report
-    assert not short["converged"] and short["passes"] == 2 and short["relaxed_start"] is None
+    assert short["passes"] == 2 and short["relaxed_start"] is None and short["interior_point_pass"] == 2
+    assert short["converged"] and short["best_pass"] == 2, short["reason"]
+    assert short["max_length_error"] <= 0.1 and short["quality"]["ok"] and len(short["targets"]) == 1
 
 
 def test_a_free_boundary_starts_from_the_relaxation(thesis):

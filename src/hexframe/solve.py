@@ -36,6 +36,7 @@ from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt, resolve_solver
 from .relax import held_parameters, relax
+from .solve_lifted import lifted_pass
 from .solve_terms import (
     Terms,
     angle,
@@ -183,6 +184,7 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 _TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize spends the tolerance on it
 _TIGHTEN_ITER = 300  # interior-point iterations at most for it
+_LIFTED_ITER = 400  # interior-point iterations at most for the interior-point pass (hex 50 x 97 took 169-184)
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
     # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
@@ -406,6 +408,34 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
     solver = resolve_solver("auto", int(prob.free_idx.size) - int(np.count_nonzero(~held_targets)))
     info = {"iterations": iters, "polish_steps": polish_steps, "stages": stages, "linear_solver": solver}
     return x, uvh[:, :2].copy(), tg.copy(), assignment, info
+
+
+def _inside(frame: Frame, surface, angles: tuple[float, float]) -> bool:
+    """Whether ``frame`` passes the envelope with every node angle strictly inside ``angles``."""
+    q = metrics.quality(frame, surface, angles)
+    return bool(q["ok"] and angles[0] < q["angle_min"] and q["angle_max"] < angles[1])
+
+
+def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray, tol: float,
+            angles: tuple[float, float], max_iter: int
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict] | None:
+    """The interior-point pass (:mod:`hexframe.solve_lifted`) from ``frame`` with ``clus``'s targets and
+    assignment: x (n, 3), uv (n, 2), targets, assignment and figures as :func:`_solve`'s, or None when
+    ``frame`` is not strictly inside the envelope. A free boundary holds the free targets' mean."""
+    n, k = frame.n_nodes, clus.k
+    z = np.concatenate([_foot_offsets(frame, surface).ravel(), clus.targets.astype(np.float64)])
+    prob = _Problem(frame, surface, k, boundary, held_targets, False)
+    cells = _convex_cells(frame, surface, 0.0)
+    terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, corners=cells["corners"], axes=cells["axes"])
+    out = lifted_pass(prob, terms, z, clus.assignment, tol=tol, angles=angles, max_iter=max_iter,
+                      hold_scale=boundary == "free")
+    if out is None:
+        return None
+    uvh, tg = prob.split(out[0])
+    x, _ = positions(surface, uvh)
+    info = {"iterations": out[1]["iterations"], "polish_steps": 0, "stages": [{"interior_point": out[1]}],
+            "linear_solver": out[1]["linear_solver"]}
+    return x, uvh[:, :2].copy(), tg.copy(), clus.assignment.copy(), info
 
 
 def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray, *, boundary: str,
@@ -721,12 +751,21 @@ def rationalize(
                 best = ((False, 0, rep_t["deviation_max"]), new_c, out[2], assign_c, info_c, att)
             return done
 
+        # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
+        lifted_at, lifted_ran = None, None
         for attempt in range(int(restarts) + 1):
-            x, uv, tg_all, assign_all, info = _solve(
-                current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
-                margin=margin, precision=precision, max_iter=budget,
-                reassign=reassign, schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule),
-                convex=convex_from is not None, callback=callback)
+            solved = None
+            if attempt == lifted_at:
+                solved = _lifted(current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets),
+                                 tol=t, angles=angles, max_iter=_LIFTED_ITER)
+                lifted_ran = None if solved is None else attempt
+            if solved is None:
+                solved = _solve(
+                    current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
+                    margin=margin, precision=precision, max_iter=budget,
+                    reassign=reassign, schedule=DEFAULT_SCHEDULE if schedule is None else tuple(schedule),
+                    convex=convex_from is not None, callback=callback)
+            x, uv, tg_all, assign_all, info = solved
             total_iters += info["iterations"]
             runs = attempt + 1
             cand = frame.with_nodes(x, uv)
@@ -741,6 +780,10 @@ def rationalize(
                 best = (merit, cand, tg_c, assign_c, info, attempt)
             if not merit[0]:  # feasible: go on only while the worst deviation still falls by more than 5%
                 if merit[2] <= precision or (last_dev is not None and merit[2] >= 0.95 * last_dev):
+                    break
+                if attempt == lifted_ran:  # its deviation is already least for its band: the tightening's turn
+                    if tighten and tightened_pass is None and merit[2] > _TIGHTEN_ABOVE and best[5] == attempt:
+                        tightened, tightened_pass = tighten_best(), attempt
                     break
                 # the first feasible pass off the surface: the tightening may bring it on (then no more passes)
                 if tighten and tightened_pass is None and merit[2] > _TIGHTEN_ABOVE and best[5] == attempt:
@@ -766,6 +809,12 @@ def rationalize(
                 # of 160): start again from the input, the stages now holding every cell convex
                 convex_from, current, clus_a = attempt + 1, origin, clus_origin
                 continue
+            if merit[0] and lifted_at is None and attempt < int(restarts) and _inside(origin, surface, angles):
+                # the first pass to miss from a start inside the envelope: one interior-point pass from there, with
+                # every strut's band, node angle and cell corner as constraints (hex 50 x 97, K = 3, a held-scale
+                # relaxation: the LM passes missed 7 times in 216 s, this pass met it in 69 s)
+                lifted_at, current, clus_a = attempt + 1, origin, clus_origin
+                continue
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
             current = cand
             lens_c = metrics.strut_lengths(cand)
@@ -779,6 +828,7 @@ def rationalize(
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "convex_cells_from_pass": None if convex_from is None else convex_from + 1,
+                 "interior_point_pass": None if lifted_ran is None else lifted_ran + 1,
                  "relaxed_start": relaxed,
                  "immovable_struts": int(stuck.sum()),
                  "immovable_targets": cover_count(lens0[stuck], t),

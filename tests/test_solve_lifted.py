@@ -1,0 +1,97 @@
+"""The rationalisation's interior-point pass (hexframe.solve_lifted)."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+import hexframe as hf
+from hexframe import metrics
+from hexframe import solve_terms as st
+from hexframe.optim import check_jacobian
+from hexframe.solve_lifted import SCALE_SHARE, lifted_problem
+
+solve = importlib.import_module("hexframe.solve")
+ANGLES = (60.0, 165.0)
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return hf.load_surface("thesis")
+
+
+@pytest.fixture(scope="module")
+def seed_frame(thesis):
+    return hf.tessellate(thesis, layout="thesis", num=50)
+
+
+def _setup(frame, surface, k, boundary="free", held=None):
+    """The pass's inputs for ``frame`` clustered into ``k`` targets (as rationalize's _lifted builds them)."""
+    clus = solve._initial_clustering(metrics.strut_lengths(frame), k, 0.1, "kmeans", None)
+    held = np.zeros(clus.k, dtype=bool) if held is None else held
+    z = np.concatenate([solve._foot_offsets(frame, surface).ravel(), clus.targets])
+    prob = solve._Problem(frame, surface, clus.k, boundary, held, False)
+    cells = solve._convex_cells(frame, surface, 0.0)
+    terms = st.Terms(frame.n_nodes, frame.struts, st.angle_triples(frame.n_nodes, frame.struts), clus.k,
+                     corners=cells["corners"], axes=cells["axes"])
+    return clus, prob, terms, z
+
+
+def test_lifted_jacobians_match_finite_differences(thesis):
+    """Every row of the pass's constraints and residuals, at a point off the surface (h, targets and tau
+    perturbed), against central differences of its values."""
+    f = hf.tessellate(thesis, cells=(6, 6))  # inside the envelope (4 x 4 is not)
+    clus, prob, terms, z = _setup(f, thesis, 2)
+    lp = lifted_problem(prob, terms, z, clus.assignment, tol=0.1, angles=ANGLES, hold_scale=True)
+    rng = np.random.default_rng(3)
+    zr = lp.zr0.copy()
+    n_node = 3 * f.n_nodes
+    cols = prob.free_idx
+    h_cols = np.flatnonzero((cols < n_node) & (cols % 3 == 2))
+    zr[h_cols] += rng.normal(scale=2.0, size=h_cols.size)  # nodes off the surface by a few mm
+    uv_cols = np.flatnonzero(cols < n_node)
+    uv_cols = uv_cols[cols[uv_cols] % 3 != 2]
+    # (u, v) off the grid's lines, which lie on the surface's knots (degree 2: second derivatives jump there)
+    # and on the domain's edges (positions clamp there)
+    zr[uv_cols] = np.clip(zr[uv_cols] + rng.uniform(-2e-3, 2e-3, uv_cols.size), lp.lower[uv_cols] + 2e-3,
+                          lp.upper[uv_cols] - 2e-3)
+    zr[-1] += 0.3
+    for which in (2, 0):  # constraints c and A, then residuals r and J
+        def part(x, which=which):
+            out = lp.fun(x)
+            return out[which], out[which + 1]
+        scale = max(1.0, float(np.abs(lp.fun(zr)[which + 1]).max()))
+        assert check_jacobian(part, zr, h=1e-6) < 1e-6 * scale
+    # values() gives the same numbers as fun() without Jacobians
+    r, _, c, _ = lp.fun(zr)
+    rv, cv = lp.values(zr)
+    assert np.allclose(r, rv, rtol=0, atol=1e-12) and np.allclose(c, cv, rtol=0, atol=1e-12)
+
+
+def test_lifted_pass_meets_the_band_with_the_envelope_and_the_scale(thesis):
+    """Hex 10 x 10 cells of the thesis surface, raw grid (strut lengths 62 mm apart), K = 2, free boundary: the
+    pass brings every strut within its band, keeps every node angle in the envelope and every cell unfolded,
+    and moves the targets' strut-weighted mean by at most SCALE_SHARE."""
+    f = hf.tessellate(thesis, cells=(10, 10))
+    clus = solve._initial_clustering(metrics.strut_lengths(f), 2, 0.1, "kmeans", None)
+    out = solve._lifted(f, thesis, clus, boundary="free", held_targets=np.zeros(clus.k, dtype=bool), tol=0.1,
+                        angles=ANGLES, max_iter=400)
+    x, uv, tg, assign, info = out
+    rec = info["stages"][0]["interior_point"]
+    assert rec["reason"].startswith("solved") and rec["tau_start"] > 10.0
+    assert rec["band"] == pytest.approx(0.05) and rec["band"] + rec["tau"] < 0.1
+    g = f.with_nodes(x, uv)
+    err = np.abs(metrics.strut_lengths(g) - tg[assign])
+    assert err.max() <= rec["band"] + max(rec["tau"], 0.0) + 1e-9
+    q = metrics.quality(g, thesis, ANGLES)
+    assert q["ok"] and q["inverted_cells"] == 0 and q["self_intersecting_cells"] == 0
+    share = np.bincount(assign, minlength=tg.size) / assign.size
+    assert abs(share @ tg / (share @ clus.targets) - 1.0) <= SCALE_SHARE + 1e-9
+    assert np.any(np.abs(tg - clus.targets) > 0.1)  # the targets moved with the nodes
+
+
+def test_lifted_pass_needs_a_start_inside_the_envelope(thesis, seed_frame):
+    """The seed grid has node angles down to about 43 degrees: no strictly feasible start, no pass."""
+    clus = solve._initial_clustering(metrics.strut_lengths(seed_frame), 3, 0.1, "kmeans", None)
+    assert solve._lifted(seed_frame, thesis, clus, boundary="slide", held_targets=np.zeros(clus.k, dtype=bool),
+                         tol=0.1, angles=ANGLES, max_iter=10) is None
