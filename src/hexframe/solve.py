@@ -11,7 +11,9 @@
     Levenberg-Marquardt (:mod:`hexframe.optim`) with continuation on the length weight, the strut-to-class
     assignment revisited between stages (each strut to its nearest target), then a Gauss-Newton polish that
     meets the length constraints to ``precision`` (minimum-norm steps in the Marquardt metric). A pass that
-    folds a cell restarts the passes from the input with corner-turn hinges holding every cell convex.
+    folds a cell restarts the passes from the input with corner-turn hinges holding every cell convex. The
+    first pass that misses from a start inside the envelope is followed by an interior-point pass from that
+    start, every strut's band, node angle and cell corner a constraint (:mod:`hexframe.solve_lifted`).
 ``thesis``
     The seed's particle-spring release (Appendix III), see :mod:`hexframe.release`.
 """
@@ -638,7 +640,15 @@ def rationalize(
         count of its lengths at ``tol``; None if no relaxation ran). The
         first pass that folds a cell (self-intersecting or inverted) is followed, if another pass is allowed,
         by one from the input (or its relaxation) instead, and from then on every stage holds each cell corner
-        convex (``report["convex_cells_from_pass"]``, None if no pass did).
+        convex (``report["convex_cells_from_pass"]``, None if no pass did). The first pass that misses
+        otherwise (no fold, or after the convex pass) from a start (the input or its relaxation) strictly inside
+        the envelope is followed, if another pass is allowed, by an interior-point pass from that start
+        (:mod:`hexframe.solve_lifted`: every strut within half of ``tol`` of its target plus a shared excess
+        driven to 0, every node angle inside ``angles`` and every cell corner's turn as constraints, the sum of
+        squared offsets from the surface minimised; with a free boundary the free targets' strut-weighted mean
+        stays within 1 % of its start). Its report is ``report["interior_point_pass"]`` (None if none ran) and
+        the pass's record in ``report["stages"]`` when it is the best; a feasible interior-point pass is
+        tightened and ends the passes.
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
         ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
         the surface, which one target fits — unless its lengths already fit K targets (one for ``cover`` or a
@@ -810,9 +820,10 @@ def rationalize(
                 convex_from, current, clus_a = attempt + 1, origin, clus_origin
                 continue
             if merit[0] and lifted_at is None and attempt < int(restarts) and _inside(origin, surface, angles):
-                # the first pass to miss from a start inside the envelope: one interior-point pass from there, with
-                # every strut's band, node angle and cell corner as constraints (hex 50 x 97, K = 3, a held-scale
-                # relaxation: the LM passes missed 7 times in 216 s, this pass met it in 69 s)
+                # the first pass to miss from a start inside the envelope without folding a cell (or after the
+                # convex pass): one interior-point pass from that start, every strut's band, node angle and cell
+                # corner a constraint (hex 50 x 97, K = 3 free, a held-scale relaxation: 7 LM passes missed in
+                # 216 s; now the second pass, this one, meets it in 169 iterations, 150 s for the whole run)
                 lifted_at, current, clus_a = attempt + 1, origin, clus_origin
                 continue
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
