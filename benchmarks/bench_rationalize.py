@@ -1,6 +1,7 @@
 """Rationalisation: the seed's case end to end, and iterations / time / memory for 1e3, 1e4, 1e5-node frames.
 
-1e4 and 1e5 nodes run with capped iteration budgets (40 and 10) and report whether they converged. At 1e5 nodes
+1e4 and 1e5 nodes run with capped iteration budgets (40 and 10) and report whether they converged; the
+interior-point pass runs whole from relaxed frames of 1e3 and 1e4 nodes (the latter relaxed first). At 1e5 nodes
 the benchmark also times the two kernels of one LM iteration (residuals + Jacobian, one factorisation of the
 damped normal equations, as the solver does it) and projects a whole solve from them (docs/rationalize.md).
 """
@@ -35,6 +36,25 @@ def _case(srf, frame, max_iter: int, label: str, budget_s: float | None) -> None
          None if budget_s is None else t <= budget_s)
     emit("rationalize", f"{label}: LM iterations per second of the whole run (polish included)",
          rep["iterations"] / t, "it/s", "", "", None)
+
+
+def _interior_pass(srf, frame, boundary: str, label: str) -> None:
+    """The interior-point pass alone (hexframe.solve_lifted, as rationalize runs it after a missed LM pass) from a
+    relaxed ``frame``, K = 3: time, iterations and time per iteration."""
+    clus = hs._initial_clustering(hf.metrics.strut_lengths(frame), 3, 0.1, "kmeans", None)
+    t0 = time.perf_counter()
+    x, uv, tg, assign, info = hs._lifted(frame, srf, clus, boundary=boundary, held_targets=np.zeros(clus.k, bool),
+                                         tol=0.1, angles=(60.0, 165.0), max_iter=hs._LIFTED_ITER)
+    t = time.perf_counter() - t0
+    rec = info["stages"][0]["interior_point"]
+    g = frame.with_nodes(x, uv)
+    err = float(np.abs(hf.metrics.strut_lengths(g) - tg[assign]).max())
+    ok = hf.metrics.quality(g, srf)["ok"]
+    emit("rationalize", f"interior-point pass, {label}: {frame.n_nodes:,} nodes, K=3 {boundary}", t, "s", "",
+         reference_note(f"{rec['iterations']} iterations, {rec['reason'][:40]}, max|L-t| {err:.3g} mm, "
+                        f"envelope {ok}, {rec['linear_solver']}"), None)
+    emit("rationalize", f"interior-point pass, {label}: time per iteration", t / max(rec["iterations"], 1), "s",
+         "linear in n", "", None)
 
 
 def _kernels(srf, frame) -> None:
@@ -125,7 +145,11 @@ def main() -> None:
     for nu, nv, it in sizes:
         f = hf.tessellate(srf, cells=(nu, nv))
         _case(srf, f, it, f"hex {nu}x{nv}", None)
+    _interior_pass(srf, hf.relax(frame, srf, "equalize", "slide").frame, "slide", "thesis slide relaxation")
     if not quick():
+        f = hf.tessellate(srf, cells=(50, 97))
+        held = hf.relax(f, srf, "equalize", "free", target_length=float(hf.metrics.strut_lengths(f).mean())).frame
+        _interior_pass(srf, held, "free", "hex 50x97 held-scale free relaxation (as hexframe run)")
         big = hf.tessellate(srf, cells=(158, 316))
         _case(srf, big, 10, "hex 158x316 (a real run, capped)", None)
         _kernels(srf, big)
