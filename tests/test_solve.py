@@ -138,7 +138,10 @@ def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input
     # (hexframe.solve_lifted), not by a relaxation: K = 1 with a sliding boundary, the first pass capped at 10
     # iterations (measured before that pass existed: two passes, both missing)
     relaxed = hf.relax(seed_frame, thesis, "equalize", "slide").frame
-    short = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="slide", max_iter=10, restarts=1).report
+    seen = []
+    short = hf.rationalize(relaxed, thesis, lengths=1, tol=0.1, boundary="slide", max_iter=10, restarts=1,
+                           callback=seen.append).report
+    assert any(s["stage"] == "interior point" for s in seen)  # the pass reports its progress
     assert short["passes"] == 2 and short["relaxed_start"] is None and short["interior_point_pass"] == 2
     assert short["converged"] and short["best_pass"] == 2, short["reason"]
     assert short["max_length_error"] <= 0.1 and short["quality"]["ok"] and len(short["targets"]) == 1

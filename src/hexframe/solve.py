@@ -419,18 +419,21 @@ def _inside(frame: Frame, surface, angles: tuple[float, float]) -> bool:
 
 
 def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray, tol: float,
-            angles: tuple[float, float], max_iter: int
+            angles: tuple[float, float], max_iter: int, callback=None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict] | None:
     """The interior-point pass (:mod:`hexframe.solve_lifted`) from ``frame`` with ``clus``'s targets and
     assignment: x (n, 3), uv (n, 2), targets, assignment and figures as :func:`_solve`'s, or None when
-    ``frame`` is not strictly inside the envelope. A free boundary holds the free targets' mean."""
+    ``frame`` is not strictly inside the envelope. A free boundary holds the free targets' mean. ``callback``
+    as rationalize's (stage "interior point")."""
     n, k = frame.n_nodes, clus.k
     z = np.concatenate([_foot_offsets(frame, surface).ravel(), clus.targets.astype(np.float64)])
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
     cells = _convex_cells(frame, surface, 0.0)
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, corners=cells["corners"], axes=cells["axes"])
+    cb = None if callback is None else (
+        lambda it, cost: callback({"stage": "interior point", "iteration": it, "cost": cost}))
     out = lifted_pass(prob, terms, z, clus.assignment, tol=tol, angles=angles, max_iter=max_iter,
-                      hold_scale=boundary == "free")
+                      hold_scale=boundary == "free", callback=cb)
     if out is None:
         return None
     uvh, tg = prob.split(out[0])
@@ -615,7 +618,8 @@ def rationalize(
         (default 20000).
     callback : callable, optional
         Called with a progress dict (stage, iteration, cost) after every iteration; stage is the schedule's
-        stage index, or "relaxed start" in a relaxation of the input (see ``relaxed_start``).
+        stage index, "relaxed start" in a relaxation of the input (see ``relaxed_start``) or "interior point"
+        in the interior-point pass (see ``restarts``).
     precision : float
         ``solve``: the polish drives every ``|L - t|`` below ``precision`` (default 1e-4, surface units).
     margin : float
@@ -767,7 +771,7 @@ def rationalize(
             solved = None
             if attempt == lifted_at:
                 solved = _lifted(current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets),
-                                 tol=t, angles=angles, max_iter=_LIFTED_ITER)
+                                 tol=t, angles=angles, max_iter=_LIFTED_ITER, callback=callback)
                 lifted_ran = None if solved is None else attempt
             if solved is None:
                 solved = _solve(

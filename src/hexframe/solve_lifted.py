@@ -155,17 +155,18 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 
 
 def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float, angles: tuple[float, float],
-                max_iter: int, hold_scale: bool) -> tuple[np.ndarray, dict] | None:
+                max_iter: int, hold_scale: bool, callback: Callable[[int, float], None] | None = None
+                ) -> tuple[np.ndarray, dict] | None:
     """Run the pass from ``z0`` (arguments as :func:`lifted_problem`'s; ``max_iter`` interior-point iterations at
-    most): the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record (iterations,
-    reason, the band, tau at the start and end, seconds, the linear solver); None when the start is not
-    strictly inside the node-angle envelope."""
+    most; ``callback(iteration, cost)`` after each): the full vector ``[u, v, h per node, targets]`` (3n + K,)
+    at its end and a record (iterations, reason, the band, tau at the start and end, seconds, the linear
+    solver); None when the start is not strictly inside the node-angle envelope."""
     lp = lifted_problem(prob, terms, z0, assignment, tol=tol, angles=angles, hold_scale=hold_scale)
     if lp is None:
         return None
     settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3, solver="cholesky")
     res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper, settings=settings,
-                         curvature=lp.curvature, values=lp.values)
+                         curvature=lp.curvature, values=lp.values, callback=callback)
     info = {"iterations": res.iterations, "reason": res.reason, "band": lp.band, "tau_start": float(lp.zr0[-1]),
             "tau": float(res.x[-1]), "seconds": res.seconds,
             "linear_solver": resolve_solver(settings.solver, lp.zr0.size, steady=True)}
