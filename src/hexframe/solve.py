@@ -38,7 +38,7 @@ from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt, resolve_solver
 from .relax import held_parameters, relax
-from .solve_lifted import lifted_pass
+from .solve_lifted import corner_limit, corner_turn_values, corner_turns, lifted_pass
 from .solve_terms import (
     Terms,
     angle,
@@ -444,12 +444,16 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
 
 
 def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray, *, boundary: str,
-             held_targets: np.ndarray, band: float, angles: tuple[float, float], max_iter: int
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict] | None:
+             held_targets: np.ndarray, band: float, angles: tuple[float, float], max_iter: int,
+             convex: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict] | None:
     """Spend the tolerance on the surface: minimise sum h^2 (the nodes' offsets from their foot points) with
-    every strut within ``band`` of its target and every node angle inside ``angles``, by a primal-dual interior
-    point from the solve's result (:mod:`hexframe.interior`); targets move too unless held, the assignment
-    stays. The length constraints' curvature is modelled (its positive semidefinite Gauss-Newton part): without
+    every strut within ``band`` of its target and every node angle inside ``angles`` (``convex``: and no cell
+    corner turning over, :func:`hexframe.solve_lifted.corner_turns`, as in the interior-point pass; without
+    them the tightening of hex 50 x 97's interior-point pass brought every node onto the surface but folded a
+    cell; held after every pass, they cost the LM passes' tightenings their reach: thesis num = 20, K = 1
+    slide 40.4 -> 12.9 mm, short of the tenfold cut it makes without), by a primal-dual interior point from the
+    solve's result (:mod:`hexframe.interior`); targets move too unless held, the assignment stays. The length
+    constraints' curvature is modelled (its positive semidefinite Gauss-Newton part): without
     it the steps along the curved band were cut to 1e-2 and 300 iterations left the thesis grid at num = 20,
     K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194 (session 4, tightening the last pass).
     Returns x (n, 3), uv (n, 2), targets and figures, or None when the result is not strictly inside those
@@ -458,10 +462,12 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     uvh = _foot_offsets(frame, surface)
     z = np.concatenate([uvh.ravel(), np.asarray(targets, dtype=np.float64)])
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
-    terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k)
+    cells = _convex_cells(frame, surface, 0.0) if convex else {}
+    terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, **cells)
     m, a = frame.n_struts, terms.triples.shape[0]
-    c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0]))])
-    c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1]))])
+    turn_hi = corner_limit(terms, positions(surface, uvh, derivatives=False)[0]) if convex else np.zeros(0)
+    c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0])), np.full(turn_hi.size, -np.inf)])
+    c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1])), turn_hi])
 
     last = {}
 
@@ -474,7 +480,8 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     def fun(zr):
         uvh_, tg_, (x, dx) = at(zr)
         r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
-        c, con = assemble([length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)], prob.free_idx.size,
+        blocks = [length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)]
+        c, con = assemble(blocks + ([corner_turns(terms, x, dx)] if convex else []), prob.free_idx.size,
                           prob.colmap)
         return r, jac, c, con
 
@@ -482,7 +489,9 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         uvh_, tg_ = prob.split(prob.full(z, zr))
         x, _ = positions(surface, uvh_, derivatives=False)
         lens = metrics.lengths(x, frame.struts)
-        return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0]])
+        turns = [corner_turn_values(terms, x)] if convex else []
+        return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0],
+                                                          *turns])
 
     def curvature(zr, y):  # G with G^T G = |y_s| d2L_s, positive semidefinite (solve_terms.length_curvature)
         _, _, (x, dx) = at(zr)
@@ -746,12 +755,15 @@ def rationalize(
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
 
+        # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
+        lifted_at, lifted_ran = None, None
+
         def tighten_best():
             """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
             nonlocal best, total_iters
             merit, cand, tg_c, assign_c, info_c, att = best
             out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_for(tg_c),
-                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER)
+                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=att == lifted_ran)
             done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
             if out is None:
                 done["reason"] = "the best pass is not strictly inside the band and the envelope"
@@ -765,8 +777,6 @@ def rationalize(
                 best = ((False, 0, rep_t["deviation_max"]), new_c, out[2], assign_c, info_c, att)
             return done
 
-        # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
-        lifted_at, lifted_ran = None, None
         for attempt in range(int(restarts) + 1):
             solved = None
             if attempt == lifted_at:

@@ -10,8 +10,10 @@ by the primal-dual interior point of :mod:`hexframe.interior`, lifted so that it
          turn_c >= min(0, turn_c(start) - 0.02)              every cell corner (3D turn sine about its normal)
          |mean target - its start| <= scale * its start      (free targets: the frame keeps its size)
 
-``tau`` starts where every strut is inside its band and falls towards 0 (``w = 1e3``, dimensionless, so that it
-ends orders of magnitude below ``band``); the pass succeeds when ``band + tau < tol``. The corner turns are
+``tau`` starts where every strut is inside its band and falls towards 0; ``w`` (dimensionless) grows round by
+round (``TAU_WEIGHTS``, each round from the last one's end) until tau is well below ``tol - band``: a light
+weight lets the first round move far in few iterations, a heavy one then drives tau to 0. The pass succeeds
+when ``band + tau < tol``. The corner turns are
 what keep cells from folding: with the node angles alone the cells crumpled (hex 50 x 97 K = 3, held scale:
 3,716 reflex corners and 134 inverted or self-intersecting cells, every strut and angle met), as nodes rise
 and fall a few degrees off their neighbours' plane and a 165-degree corner turns past 180 in projection. The
@@ -41,13 +43,38 @@ from .solve_terms import (
     turn_values,
 )
 
-__all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "BAND_SHARE", "TAU_WEIGHT", "SCALE_SHARE"]
+__all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "corner_turns", "corner_turn_values", "corner_limit",
+           "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE"]
 
 BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau and for the tightening after it
-TAU_WEIGHT = 1e3  # w: the band excess's weight against the nodes' offsets (both surface units)
+# w, the band excess's weight against the nodes' offsets (both surface units), round by round: each round starts
+# from the last one's end while tau is above TAU_DONE. One round at 1e3: hex 50 x 97 (held scale) 169 iterations,
+# tau to 3.3e-3, nodes up to 3.55 mm off; 1e2 then 1e3: 65 + 53 iterations (39 s against 57), tau 2e-6, 0.99 mm
+# off (1e2 alone stopped at tau 0.051, outside the tolerance). Thesis slide relaxation: 60 iterations at 1e2
+# against 151 at 1e3 (heavier weights cost more: 1e4 271)
+TAU_WEIGHTS = (1e2, 1e3, 1e4)
+TAU_DONE = 0.25  # a round is enough once tau is at most this share of tol (band + tau <= 0.75 tol)
 SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, a share of its start
 _TURN_ROOM = 0.02  # a corner's turn sine may fall this far below its start where that is below 0
 _TURN_OFF = 2.0  # solve_terms.turn with turn_min above every sine is 2 - sine with its Jacobian everywhere
+
+
+def corner_turns(terms: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The cell corners as constraints: ``2 - turn sine`` (6c,) of every corner about its axis in ``terms``
+    (:func:`hexframe.solve_terms.turn_values`) and its Jacobian, bounded above by :func:`corner_limit`."""
+    return turn(replace(terms, w_angle=1.0, turn_min=_TURN_OFF), x, dx)
+
+
+def corner_turn_values(terms: Terms, x: np.ndarray) -> np.ndarray:
+    """:func:`corner_turns`' values alone, (6c,)."""
+    return _TURN_OFF - turn_values(terms, x)[0]
+
+
+def corner_limit(terms: Terms, x: np.ndarray) -> np.ndarray:
+    """(6c,) the upper bounds of :func:`corner_turns` from positions ``x`` (n, 3) on: every corner's turn sine
+    stays above 0, or a little below its value at ``x`` where that corner is already reflex (some relaxed
+    corners are, in 3D: 7 on hex 15 x 30)."""
+    return _TURN_OFF - np.minimum(0.0, turn_values(terms, x)[0] - _TURN_ROOM)
 
 
 @dataclass(frozen=True)
@@ -70,7 +97,8 @@ class LiftedProblem:
 
 
 def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float,
-                   angles: tuple[float, float], hold_scale: bool) -> LiftedProblem | None:
+                   angles: tuple[float, float], hold_scale: bool, weight: float = TAU_WEIGHTS[0],
+                   origin: np.ndarray | None = None) -> LiftedProblem | None:
     """The pass's problem from ``z0`` (see the module's docstring).
 
     Parameters
@@ -82,12 +110,15 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     assignment : (m,) int64, each strut's class (held)
     tol : the rationalisation's tolerance (surface units); angles : (min, max) degrees
     hold_scale : bound the free targets' strut-weighted mean
+    weight : w, tau's weight
+    origin : (3n + K,) the vector the corner-turn and scale bounds are measured from (default z0: the pass's
+        first round; later rounds start elsewhere but keep its bounds)
 
     Returns
     -------
     LiftedProblem, or None when the start is not strictly inside the node-angle envelope
     """
-    terms = replace(terms, w_close=1.0, w_length=1.0, w_angle=1.0, turn_min=_TURN_OFF)
+    terms = replace(terms, w_close=1.0, w_length=1.0)
     n, k, m = prob.n, prob.k, terms.struts.shape[0]
     nf = prob.free_idx.size
     tcol = 3 * n + k  # tau's index in the full vector, mapped to the last column
@@ -99,18 +130,19 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     theta0 = angle_values(terms, x0, None)[0]
     if not np.all((theta0 > lo_a) & (theta0 < hi_a)):
         return None
-    turn_lo = np.minimum(0.0, turn_values(terms, x0)[0] - _TURN_ROOM)
+    uvh_o, tg_o = prob.split(z0 if origin is None else origin)
+    turn_hi = corner_limit(terms, positions(prob.surface, uvh_o, derivatives=False)[0])
     err0 = metrics.lengths(x0, terms.struts) - tg0[assignment]
     tau0 = max(float(np.abs(err0).max(initial=0.0)) - band, 0.0) + 0.2 * tol
 
     share = np.bincount(assignment, minlength=k) / m
     scaled = hold_scale and bool(np.any(prob.colmap[3 * n:] >= 0))
-    mean0 = float(share @ tg0)
+    mean0 = float(share @ tg_o)
     one, a_idx = np.ones(m), np.arange(m)
     c_lo = np.concatenate([[mean0 * (1 - SCALE_SHARE)] if scaled else [], np.full(m, -band), np.full(m, -np.inf),
-                           np.full(theta0.size, lo_a), np.full(turn_lo.size, -np.inf)])
+                           np.full(theta0.size, lo_a), np.full(turn_hi.size, -np.inf)])
     c_hi = np.concatenate([[mean0 * (1 + SCALE_SHARE)] if scaled else [], np.full(m, np.inf), np.full(m, band),
-                           np.full(theta0.size, hi_a), _TURN_OFF - turn_lo])
+                           np.full(theta0.size, hi_a), turn_hi])
     offset = 1 if scaled else 0  # where the strut constraints begin in c
     cache: dict = {}
 
@@ -122,15 +154,15 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 
     def fun(zr):
         uvh, tg, tau, (x, dx) = state(zr)
-        r, jac = assemble([closeness(terms, uvh), (np.array([TAU_WEIGHT * tau]), np.zeros(1, dtype=np.int64),
-                                                    np.array([tcol]), np.array([TAU_WEIGHT]))], nf + 1, colmap)
+        r, jac = assemble([closeness(terms, uvh), (np.array([weight * tau]), np.zeros(1, dtype=np.int64),
+                                                    np.array([tcol]), np.array([weight]))], nf + 1, colmap)
         e, rows, cols, vals = length(terms, x, dx, tg, assignment)
         rows2, cols2 = np.concatenate([rows, a_idx]), np.concatenate([cols, np.full(m, tcol)])
         blocks = [(np.array([share @ tg]), np.zeros(k, dtype=np.int64), 3 * n + np.arange(k), share)] if scaled \
             else []
         blocks += [(e + tau, rows2, cols2, np.concatenate([vals, one])),
                    (e - tau, rows2, cols2, np.concatenate([vals, -one])),
-                   angle_values(terms, x, dx), turn(terms, x, dx)]
+                   angle_values(terms, x, dx), corner_turns(terms, x, dx)]
         c, con = assemble(blocks, nf + 1, colmap)
         return r, jac, c, con
 
@@ -140,8 +172,8 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
         x = positions(prob.surface, uvh, derivatives=False)[0]
         e = metrics.lengths(x, terms.struts) - tg[assignment]
         parts = [np.array([share @ tg])] if scaled else []
-        parts += [e + tau, e - tau, angle_values(terms, x, None)[0], _TURN_OFF - turn_values(terms, x)[0]]
-        return np.append(uvh[:, 2], TAU_WEIGHT * tau), np.concatenate(parts)
+        parts += [e + tau, e - tau, angle_values(terms, x, None)[0], corner_turn_values(terms, x)]
+        return np.append(uvh[:, 2], weight * tau), np.concatenate(parts)
 
     def curvature(zr, y):  # each strut's |y| d2L, positive semidefinite (as the tightening's)
         _, _, _, (x, dx) = state(zr)
@@ -157,17 +189,30 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float, angles: tuple[float, float],
                 max_iter: int, hold_scale: bool, callback: Callable[[int, float], None] | None = None
                 ) -> tuple[np.ndarray, dict] | None:
-    """Run the pass from ``z0`` (arguments as :func:`lifted_problem`'s; ``max_iter`` interior-point iterations at
-    most; ``callback(iteration, cost)`` after each): the full vector ``[u, v, h per node, targets]`` (3n + K,)
-    at its end and a record (iterations, reason, the band, tau at the start and end, seconds, the linear
-    solver); None when the start is not strictly inside the node-angle envelope."""
-    lp = lifted_problem(prob, terms, z0, assignment, tol=tol, angles=angles, hold_scale=hold_scale)
-    if lp is None:
-        return None
-    settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3, solver="cholesky")
-    res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper, settings=settings,
-                         curvature=lp.curvature, values=lp.values, callback=callback)
-    info = {"iterations": res.iterations, "reason": res.reason, "band": lp.band, "tau_start": float(lp.zr0[-1]),
-            "tau": float(res.x[-1]), "seconds": res.seconds,
-            "linear_solver": resolve_solver(settings.solver, lp.zr0.size, steady=True)}
-    return lp.full(res.x), info
+    """Run the pass from ``z0`` (arguments as :func:`lifted_problem`'s): a round per weight of ``TAU_WEIGHTS``,
+    each from the last one's end, until tau is at most ``TAU_DONE * tol``; ``max_iter`` interior-point
+    iterations at most per round, ``callback(iteration, cost)`` after each (counted over the rounds). Returns
+    the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record (iterations, reason, the
+    band, tau at the start and at each round's end, seconds, the linear solver); None when the start is not
+    strictly inside the node-angle envelope."""
+    z, done, record = z0, 0, {"iterations": 0, "seconds": 0.0, "tau_rounds": []}
+    step = None if callback is None else (lambda it, cost: callback(done + it, cost))
+    for weight in TAU_WEIGHTS:
+        lp = lifted_problem(prob, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
+                            weight=weight, origin=z0)
+        if lp is None:
+            return None
+        settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3,
+                              solver="cholesky")
+        res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper, settings=settings,
+                             curvature=lp.curvature, values=lp.values, callback=step)
+        record.setdefault("tau_start", float(lp.zr0[-1]))
+        done += res.iterations
+        record.update(iterations=done, reason=res.reason, band=lp.band, tau=float(res.x[-1]),
+                      seconds=record["seconds"] + res.seconds,
+                      linear_solver=resolve_solver(settings.solver, lp.zr0.size, steady=True))
+        record["tau_rounds"].append(float(res.x[-1]))
+        z = lp.full(res.x)
+        if res.x[-1] <= TAU_DONE * tol:
+            break
+    return z, record
