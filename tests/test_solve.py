@@ -145,6 +145,10 @@ def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input
     assert short["passes"] == 2 and short["relaxed_start"] is None and short["interior_point_pass"] == 2
     assert short["converged"] and short["best_pass"] == 2, short["reason"]
     assert short["max_length_error"] <= 0.1 and short["quality"]["ok"] and len(short["targets"]) == 1
+    # its tightening (corner turns held, as in the pass) brings the nodes closer without folding a cell
+    tight = short["tighten"]
+    assert tight["ran"] and tight["adopted"] and tight["after_pass"] == 2
+    assert tight["deviation_max_after"] < tight["deviation_max_before"]
 
 
 def test_a_free_boundary_starts_from_the_relaxation(thesis):
