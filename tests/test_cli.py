@@ -359,8 +359,9 @@ def test_free_boundary_keeps_the_frames_scale_unless_asked(tmp_path, capsys):
 
 def test_no_tighten_keeps_nodes_off_the_surface_and_the_default_spends_the_tolerance(tmp_path, capsys):
     """The seed grid at num = 20, unrelaxed, one length with a sliding boundary: without the tightening nodes
-    stay up to ~20 mm off the surface; by default the tolerance brings them much closer (to 4e-10 mm or, on
-    OpenBLAS's Haswell kernels, which take another path, 1.36 mm: tests/test_solve.py)."""
+    stay millimetres off the surface (9.5-24 mm, by the path the machine's rounding takes); by default the
+    tolerance brings them much closer (to 4e-10 mm or, on OpenBLAS's Haswell kernels, which take another path,
+    1.36 mm: tests/test_solve.py)."""
     argv = ["run", "--num", "20", "--relax", "none", "--lengths", "1", "--quiet"]
     rc_plain, _, _ = _run(capsys, *argv, "--no-tighten", "--out", str(tmp_path / "plain"))
     rc_default, _, _ = _run(capsys, *argv, "--out", str(tmp_path / "default"))
@@ -369,5 +370,5 @@ def test_no_tighten_keeps_nodes_off_the_surface_and_the_default_spends_the_toler
     assert plain["settings"]["tighten"] is False and default["settings"]["tighten"] is True
     for s in (plain, default):
         assert s["rationalized"]["max_length_error"] <= 0.1 and s["rationalized"]["within_tolerance"] == 1.0
-    assert plain["rationalized"]["deviation_max"] > 10.0
+    assert plain["rationalized"]["deviation_max"] > 1.0  # 24 mm, or 9.5 mm where a later pass is the interior-point one
     assert default["rationalized"]["deviation_max"] < 0.1 * plain["rationalized"]["deviation_max"]

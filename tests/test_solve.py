@@ -314,12 +314,14 @@ def test_tighten_spends_the_tolerance_on_the_surface(thesis):
     f = hf.tessellate(thesis, layout="thesis", num=20)
     plain = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide", tighten=False)
     rat = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide")
-    assert plain.converged and plain.report["deviation_max"] > 10.0 and plain.report["tighten"] == {"ran": False}
+    # without the tightening nodes stay well off the surface (24 mm before the interior-point pass, 9.5 mm with
+    # it under the Sandybridge kernels, where a later pass is the interior-point one)
+    assert plain.converged and plain.report["deviation_max"] > 1.0 and plain.report["tighten"] == {"ran": False}
     rep = rat.report
     assert rat.converged, rep["reason"]
     assert rep["tighten"]["ran"] and rep["tighten"]["adopted"]
     assert 1 <= rep["tighten"]["after_pass"] <= rep["passes"]
-    assert rep["tighten"]["deviation_max_before"] > 10.0
+    assert rep["tighten"]["deviation_max_before"] > 1.0
     assert rep["deviation_max"] == pytest.approx(rep["tighten"]["deviation_max_after"])
     assert rep["deviation_max"] < 0.1 * rep["tighten"]["deviation_max_before"]
     assert rep["max_length_error"] <= 0.1 and rep["struts_outside_tol"] == 0
