@@ -11,17 +11,6 @@ from hexframe.release import release
 from hexframe.solve import slide_roles
 from hexframe.surface import examples
 
-
-@pytest.fixture(scope="module")
-def thesis():
-    return hf.load_surface("thesis")
-
-
-@pytest.fixture(scope="module")
-def seed_frame(thesis):
-    return hf.tessellate(thesis, layout="thesis", num=50)
-
-
 # --- Jacobians -----------------------------------------------------------------------------------------------
 
 def test_jacobians_match_finite_differences(thesis):

@@ -15,16 +15,6 @@ solve = importlib.import_module("hexframe.solve")
 ANGLES = (60.0, 165.0)
 
 
-@pytest.fixture(scope="module")
-def thesis():
-    return hf.load_surface("thesis")
-
-
-@pytest.fixture(scope="module")
-def seed_frame(thesis):
-    return hf.tessellate(thesis, layout="thesis", num=50)
-
-
 def _setup(frame, surface, k, boundary="free", held=None):
     """The pass's inputs for ``frame`` clustered into ``k`` targets (as rationalize's _lifted builds them)."""
     clus = solve._initial_clustering(metrics.strut_lengths(frame), k, 0.1, "kmeans", None)
