@@ -38,7 +38,7 @@ from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt, resolve_solver
 from .relax import held_parameters, relax
-from .solve_lifted import corner_limit, corner_turn_values, corner_turns, lifted_pass
+from .solve_lifted import SCALE_SHARE, corner_limit, corner_turn_values, corner_turns, lifted_pass
 from .solve_terms import (
     Terms,
     angle,
@@ -445,9 +445,11 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
 
 def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray, *, boundary: str,
              held_targets: np.ndarray, band: float, angles: tuple[float, float], max_iter: int,
-             convex: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict] | None:
+             convex: bool = False, mean_bounds: tuple[float, float] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict] | None:
     """Spend the tolerance on the surface: minimise sum h^2 (the nodes' offsets from their foot points) with
-    every strut within ``band`` of its target and every node angle inside ``angles`` (``convex``: and no cell
+    every strut within ``band`` of its target and every node angle inside ``angles`` (``mean_bounds``: and the
+    targets' strut-weighted mean within them, as the interior-point pass holds it; ``convex``: and no cell
     corner turning over, :func:`hexframe.solve_lifted.corner_turns`, as in the interior-point pass; without
     them the tightening of hex 50 x 97's interior-point pass brought every node onto the surface but folded a
     cell; held after every pass, they cost the LM passes' tightenings their reach: thesis num = 20, K = 1
@@ -466,8 +468,11 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, **cells)
     m, a = frame.n_struts, terms.triples.shape[0]
     turn_hi = corner_limit(terms, positions(surface, uvh, derivatives=False)[0]) if convex else np.zeros(0)
-    c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0])), np.full(turn_hi.size, -np.inf)])
-    c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1])), turn_hi])
+    share = np.bincount(assignment, minlength=k) / m  # the targets' strut-weighted mean, last in c if bounded
+    mean_lo, mean_hi = ([], []) if mean_bounds is None else ([mean_bounds[0]], [mean_bounds[1]])
+    c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0])), np.full(turn_hi.size, -np.inf),
+                           mean_lo])
+    c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1])), turn_hi, mean_hi])
 
     last = {}
 
@@ -481,8 +486,10 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         uvh_, tg_, (x, dx) = at(zr)
         r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
         blocks = [length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)]
-        c, con = assemble(blocks + ([corner_turns(terms, x, dx)] if convex else []), prob.free_idx.size,
-                          prob.colmap)
+        blocks += [corner_turns(terms, x, dx)] if convex else []
+        blocks += [(np.array([share @ tg_]), np.zeros(k, dtype=np.int64), 3 * n + np.arange(k), share)] \
+            if mean_bounds is not None else []
+        c, con = assemble(blocks, prob.free_idx.size, prob.colmap)
         return r, jac, c, con
 
     def values(zr):  # the same values without Jacobians
@@ -490,8 +497,9 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         x, _ = positions(surface, uvh_, derivatives=False)
         lens = metrics.lengths(x, frame.struts)
         turns = [corner_turn_values(terms, x)] if convex else []
+        mean = [np.array([share @ tg_])] if mean_bounds is not None else []
         return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0],
-                                                          *turns])
+                                                          *turns, *mean])
 
     def curvature(zr, y):  # G with G^T G = |y_s| d2L_s, positive semidefinite (solve_terms.length_curvature)
         _, _, (x, dx) = at(zr)
@@ -755,15 +763,17 @@ def rationalize(
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
 
-        # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
-        lifted_at, lifted_ran = None, None
+        # the pass chosen to be the interior-point one (solve_lifted), the one that was (None: none), and the
+        # bounds its scale bound put on the targets' strut-weighted mean (None: none), which its tightening keeps
+        lifted_at, lifted_ran, lifted_mean = None, None, None
 
         def tighten_best():
             """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
             nonlocal best, total_iters
             merit, cand, tg_c, assign_c, info_c, att = best
             out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_for(tg_c),
-                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=att == lifted_ran)
+                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=att == lifted_ran,
+                           mean_bounds=lifted_mean if att == lifted_ran else None)
             done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
             if out is None:
                 done["reason"] = "the best pass is not strictly inside the band and the envelope"
@@ -783,6 +793,10 @@ def rationalize(
                 solved = _lifted(current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets),
                                  tol=t, angles=angles, max_iter=_LIFTED_ITER, callback=callback)
                 lifted_ran = None if solved is None else attempt
+                if solved is not None and boundary == "free" and not np.all(held_for(clus_a.targets)):
+                    mean0 = float(np.bincount(clus_a.assignment, minlength=clus_a.k) / clus_a.assignment.size
+                                  @ clus_a.targets)
+                    lifted_mean = (mean0 * (1 - SCALE_SHARE), mean0 * (1 + SCALE_SHARE))
             if solved is None:
                 solved = _solve(
                     current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
