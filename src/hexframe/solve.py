@@ -38,7 +38,7 @@ from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt, resolve_solver
 from .relax import held_parameters, relax
-from .solve_lifted import SCALE_SHARE, corner_limit, corner_turn_values, corner_turns, lifted_pass
+from .solve_lifted import corner_limit, corner_turn_values, corner_turns, lifted_pass, target_mean
 from .solve_terms import (
     Terms,
     angle,
@@ -468,7 +468,6 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, **cells)
     m, a = frame.n_struts, terms.triples.shape[0]
     turn_hi = corner_limit(terms, positions(surface, uvh, derivatives=False)[0]) if convex else np.zeros(0)
-    share = np.bincount(assignment, minlength=k) / m  # the targets' strut-weighted mean, last in c if bounded
     mean_lo, mean_hi = ([], []) if mean_bounds is None else ([mean_bounds[0]], [mean_bounds[1]])
     c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0])), np.full(turn_hi.size, -np.inf),
                            mean_lo])
@@ -487,8 +486,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
         blocks = [length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)]
         blocks += [corner_turns(terms, x, dx)] if convex else []
-        blocks += [(np.array([share @ tg_]), np.zeros(k, dtype=np.int64), 3 * n + np.arange(k), share)] \
-            if mean_bounds is not None else []
+        blocks += [target_mean(n, assignment, tg_)] if mean_bounds is not None else []  # last in c
         c, con = assemble(blocks, prob.free_idx.size, prob.colmap)
         return r, jac, c, con
 
@@ -497,7 +495,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         x, _ = positions(surface, uvh_, derivatives=False)
         lens = metrics.lengths(x, frame.struts)
         turns = [corner_turn_values(terms, x)] if convex else []
-        mean = [np.array([share @ tg_])] if mean_bounds is not None else []
+        mean = [target_mean(n, assignment, tg_)[0]] if mean_bounds is not None else []
         return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0],
                                                           *turns, *mean])
 
@@ -793,10 +791,8 @@ def rationalize(
                 solved = _lifted(current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets),
                                  tol=t, angles=angles, max_iter=_LIFTED_ITER, callback=callback)
                 lifted_ran = None if solved is None else attempt
-                if solved is not None and boundary == "free" and not np.all(held_for(clus_a.targets)):
-                    mean0 = float(np.bincount(clus_a.assignment, minlength=clus_a.k) / clus_a.assignment.size
-                                  @ clus_a.targets)
-                    lifted_mean = (mean0 * (1 - SCALE_SHARE), mean0 * (1 + SCALE_SHARE))
+                if solved is not None:
+                    lifted_mean = solved[4]["stages"][0]["interior_point"]["mean_bounds"]
             if solved is None:
                 solved = _solve(
                     current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,

@@ -44,6 +44,7 @@ from .solve_terms import (
 )
 
 __all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "corner_turns", "corner_turn_values", "corner_limit",
+           "target_mean", "scale_bounds",
            "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE"]
 
 BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau and for the tightening after it
@@ -77,12 +78,27 @@ def corner_limit(terms: Terms, x: np.ndarray) -> np.ndarray:
     return _TURN_OFF - np.minimum(0.0, turn_values(terms, x)[0] - _TURN_ROOM)
 
 
+def target_mean(n: int, assignment: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The targets' strut-weighted mean (the frame's scale) as a constraint block ``(c (1,), rows, cols, vals)``
+    over the full vector of ``n`` nodes and the targets; ``assignment`` (m,) each strut's class."""
+    share = np.bincount(assignment, minlength=targets.size) / assignment.size
+    return np.array([share @ targets]), np.zeros(targets.size, dtype=np.int64), 3 * n + np.arange(targets.size), share
+
+
+def scale_bounds(assignment: np.ndarray, targets: np.ndarray) -> tuple[float, float]:
+    """The bounds the pass holds :func:`target_mean` in: ``SCALE_SHARE`` either side of its value at
+    ``targets``."""
+    mean = float(target_mean(0, assignment, targets)[0][0])
+    return mean * (1 - SCALE_SHARE), mean * (1 + SCALE_SHARE)
+
+
 @dataclass(frozen=True)
 class LiftedProblem:
     """The pass's problem over ``zr = [the free variables of prob, tau]``, as :func:`hexframe.interior.interior_point`
     takes it: ``fun(zr) -> (r, J, c, A)``, ``values(zr) -> (r, c)``, ``curvature(zr, y) -> G``; the start ``zr0``,
     the constraint bounds ``c_lo``, ``c_hi`` and the box ``lower``, ``upper``; ``band`` and ``full(zr)``, the full
-    vector ``[u, v, h per node, targets]`` at zr."""
+    vector ``[u, v, h per node, targets]`` at zr; ``mean_bounds``, :func:`scale_bounds` at the origin, or None
+    where the mean is not bounded."""
 
     fun: Callable
     values: Callable
@@ -94,6 +110,7 @@ class LiftedProblem:
     upper: np.ndarray
     band: float
     full: Callable
+    mean_bounds: tuple[float, float] | None
 
 
 def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float,
@@ -135,13 +152,12 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     err0 = metrics.lengths(x0, terms.struts) - tg0[assignment]
     tau0 = max(float(np.abs(err0).max(initial=0.0)) - band, 0.0) + 0.2 * tol
 
-    share = np.bincount(assignment, minlength=k) / m
     scaled = hold_scale and bool(np.any(prob.colmap[3 * n:] >= 0))
-    mean0 = float(share @ tg_o)
+    mean_bounds = scale_bounds(assignment, tg_o) if scaled else None
     one, a_idx = np.ones(m), np.arange(m)
-    c_lo = np.concatenate([[mean0 * (1 - SCALE_SHARE)] if scaled else [], np.full(m, -band), np.full(m, -np.inf),
+    c_lo = np.concatenate([[mean_bounds[0]] if scaled else [], np.full(m, -band), np.full(m, -np.inf),
                            np.full(theta0.size, lo_a), np.full(turn_hi.size, -np.inf)])
-    c_hi = np.concatenate([[mean0 * (1 + SCALE_SHARE)] if scaled else [], np.full(m, np.inf), np.full(m, band),
+    c_hi = np.concatenate([[mean_bounds[1]] if scaled else [], np.full(m, np.inf), np.full(m, band),
                            np.full(theta0.size, hi_a), turn_hi])
     offset = 1 if scaled else 0  # where the strut constraints begin in c
     cache: dict = {}
@@ -158,8 +174,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
                                                     np.array([tcol]), np.array([weight]))], nf + 1, colmap)
         e, rows, cols, vals = length(terms, x, dx, tg, assignment)
         rows2, cols2 = np.concatenate([rows, a_idx]), np.concatenate([cols, np.full(m, tcol)])
-        blocks = [(np.array([share @ tg]), np.zeros(k, dtype=np.int64), 3 * n + np.arange(k), share)] if scaled \
-            else []
+        blocks = [target_mean(n, assignment, tg)] if scaled else []
         blocks += [(e + tau, rows2, cols2, np.concatenate([vals, one])),
                    (e - tau, rows2, cols2, np.concatenate([vals, -one])),
                    angle_values(terms, x, dx), corner_turns(terms, x, dx)]
@@ -171,19 +186,19 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
         tau = zr[-1]
         x = positions(prob.surface, uvh, derivatives=False)[0]
         e = metrics.lengths(x, terms.struts) - tg[assignment]
-        parts = [np.array([share @ tg])] if scaled else []
+        parts = [target_mean(n, assignment, tg)[0]] if scaled else []
         parts += [e + tau, e - tau, angle_values(terms, x, None)[0], corner_turn_values(terms, x)]
         return np.append(uvh[:, 2], weight * tau), np.concatenate(parts)
 
     def curvature(zr, y):  # each strut's |y| d2L, positive semidefinite (as the tightening's)
         _, _, _, (x, dx) = state(zr)
-        weight = np.abs(y[offset:offset + m]) + np.abs(y[offset + m:offset + 2 * m])
-        rows, cols, vals = length_curvature(terms, x, dx, weight)
+        w_len = np.abs(y[offset:offset + m]) + np.abs(y[offset + m:offset + 2 * m])
+        rows, cols, vals = length_curvature(terms, x, dx, w_len)
         return assemble([(np.zeros(2 * m), rows, cols, vals)], nf + 1, colmap)[1]
 
     return LiftedProblem(fun, values, curvature, np.append(z0[prob.free_idx], tau0), c_lo, c_hi,
                          np.append(prob.lower, -np.inf), np.append(prob.upper, np.inf), band,
-                         lambda zr: prob.full(z0, zr[:-1]))
+                         lambda zr: prob.full(z0, zr[:-1]), mean_bounds)
 
 
 def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float, angles: tuple[float, float],
@@ -193,7 +208,8 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     each from the last one's end, until tau is at most ``TAU_DONE * tol``; ``max_iter`` interior-point
     iterations at most per round, ``callback(iteration, cost)`` after each (counted over the rounds). Returns
     the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record (iterations, reason, the
-    band, tau at the start and at each round's end, seconds, the linear solver); None when the start is not
+    band, tau at the start and at each round's end, the scale's bounds, seconds, the linear solver); None when
+    the start is not
     strictly inside the node-angle envelope."""
     z, done, record = z0, 0, {"iterations": 0, "seconds": 0.0, "tau_rounds": []}
     step = None if callback is None else (lambda it, cost: callback(done + it, cost))
@@ -209,6 +225,7 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
         record.setdefault("tau_start", float(lp.zr0[-1]))
         done += res.iterations
         record.update(iterations=done, reason=res.reason, band=lp.band, tau=float(res.x[-1]),
+                      mean_bounds=None if lp.mean_bounds is None else list(lp.mean_bounds),
                       seconds=record["seconds"] + res.seconds,
                       linear_solver=resolve_solver(settings.solver, lp.zr0.size, steady=True))
         record["tau_rounds"].append(float(res.x[-1]))
