@@ -186,7 +186,7 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 _TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize spends the tolerance on it
 _TIGHTEN_ITER = 300  # interior-point iterations at most for it
-_LIFTED_ITER = 400  # interior-point iterations at most for the interior-point pass (hex 50 x 97 took 169-184)
+_LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
     # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
@@ -761,9 +761,8 @@ def rationalize(
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
 
-        # the pass chosen to be the interior-point one (solve_lifted), the one that was (None: none), and the
-        # bounds its scale bound put on the targets' strut-weighted mean (None: none), which its tightening keeps
-        lifted_at, lifted_ran, lifted_mean = None, None, None
+        # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
+        lifted_at, lifted_ran = None, None
 
         def tighten_best():
             """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
@@ -771,7 +770,8 @@ def rationalize(
             merit, cand, tg_c, assign_c, info_c, att = best
             out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_for(tg_c),
                            band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=att == lifted_ran,
-                           mean_bounds=lifted_mean if att == lifted_ran else None)
+                           mean_bounds=info_c["stages"][0]["interior_point"]["mean_bounds"] if att == lifted_ran
+                           else None)  # the interior-point pass's scale bound, kept by its tightening
             done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
             if out is None:
                 done["reason"] = "the best pass is not strictly inside the band and the envelope"
@@ -791,8 +791,6 @@ def rationalize(
                 solved = _lifted(current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets),
                                  tol=t, angles=angles, max_iter=_LIFTED_ITER, callback=callback)
                 lifted_ran = None if solved is None else attempt
-                if solved is not None:
-                    lifted_mean = solved[4]["stages"][0]["interior_point"]["mean_bounds"]
             if solved is None:
                 solved = _solve(
                     current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
@@ -847,7 +845,7 @@ def rationalize(
                 # the first pass to miss from a start inside the envelope without folding a cell (or after the
                 # convex pass): one interior-point pass from that start, every strut's band, node angle and cell
                 # corner a constraint (hex 50 x 97, K = 3 free, a held-scale relaxation: 7 LM passes missed in
-                # 216 s; now the second pass, this one, meets it in 169 iterations, 150 s for the whole run)
+                # 216 s; now the second pass, this one, meets it in 65 + 28 iterations, 131 s for the whole run)
                 lifted_at, current, clus_a = attempt + 1, origin, clus_origin
                 continue
             # warm restart from this result: re-cluster its lengths (or keep the given targets)
