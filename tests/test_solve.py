@@ -592,3 +592,20 @@ def test_report_names_the_lm_factorisation(monkeypatch):
     assert big.report["linear_solver"] == ("pardiso" if pardiso.available() else "cholmod")
     assert big.report["converged"] == small.report["converged"]
     np.testing.assert_allclose(big.targets, small.targets, atol=1e-3)
+
+
+def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypatch):
+    """From _LIFTED_FIRST_FROM nodes on (lowered here to fit hex 10 x 10, 231 nodes, inside the envelope), a
+    free frame starts with the interior-point pass, which meets the band and the envelope; below it, or with
+    another boundary, the LM pass comes first."""
+    f = hf.tessellate(thesis, cells=(10, 10))
+    small = hf.rationalize(f, thesis, lengths=2, boundary="free", relaxed_start=False).report
+    assert small["interior_point_pass"] is None and small["converged"]
+    monkeypatch.setattr(hf.solve, "_LIFTED_FIRST_FROM", f.n_nodes)
+    rat = hf.rationalize(f, thesis, lengths=2, boundary="free", relaxed_start=False)
+    rep = rat.report
+    assert rep["interior_point_pass"] == 1 and rep["best_pass"] == 1 and rat.converged, rep["reason"]
+    assert rep["max_length_error"] <= 0.1 and rep["quality"]["ok"] and len(rat.targets) == 2
+    assert rep["stages"][0]["interior_point"]["reason"].startswith("solved")
+    slide = hf.rationalize(f, thesis, lengths=2, boundary="slide", max_iter=10, restarts=0).report
+    assert slide["interior_point_pass"] is None and slide["passes"] == 1

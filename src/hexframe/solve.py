@@ -13,7 +13,8 @@
     meets the length constraints to ``precision`` (minimum-norm steps in the Marquardt metric). A pass that
     folds a cell restarts the passes from the input with corner-turn hinges holding every cell convex. The
     first pass that misses from a start inside the envelope is followed by an interior-point pass from that
-    start, every strut's band, node angle and cell corner a constraint (:mod:`hexframe.solve_lifted`).
+    start, every strut's band, node angle and cell corner a constraint (:mod:`hexframe.solve_lifted`); on a
+    free frame of 3,000 nodes or more that starts inside the envelope it is the first pass.
 ``thesis``
     The seed's particle-spring release (Appendix III), see :mod:`hexframe.release`.
 """
@@ -187,6 +188,12 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
 _TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize spends the tolerance on it
 _TIGHTEN_ITER = 300  # interior-point iterations at most for it
 _LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)
+# nodes from which a free frame inside the envelope starts with the interior-point pass: on the held-scale
+# relaxations of hex 30 x 60 to 50 x 97 (3,721-9,898 nodes) the first LM pass missed every time (K = 2, 3), and
+# the interior-point pass after it was the result; first, it is the same result 25-70 s sooner. Below, the LM
+# pass often meets the band on the surface (hex 15 x 30, 25 x 50 K = 3) where the interior-point pass ends
+# 2.5-4.2 mm off it (docs/rationalize.md, session 15)
+_LIFTED_FIRST_FROM = 3_000
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
     # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
@@ -667,7 +674,9 @@ def rationalize(
         squared offsets from the surface minimised; with a free boundary the free targets' strut-weighted mean
         stays within 1 % of its start). Its report is ``report["interior_point_pass"]`` (None if none ran) and
         the pass's record in ``report["stages"]`` when it is the best; a feasible interior-point pass is
-        tightened and ends the passes.
+        tightened and ends the passes. With a free boundary, a start strictly inside the envelope and 3,000
+        nodes or more, the interior-point pass is the first (there the first LM pass missed on every frame
+        measured, docs/rationalize.md).
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
         ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
         the surface, which one target fits — unless its lengths already fit K targets (one for ``cover`` or a
@@ -763,6 +772,8 @@ def rationalize(
 
         # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
         lifted_at, lifted_ran = None, None
+        if boundary == "free" and frame.n_nodes >= _LIFTED_FIRST_FROM and _inside(origin, surface, angles):
+            lifted_at = 0
 
         def tighten_best():
             """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
