@@ -188,11 +188,12 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
 _TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize spends the tolerance on it
 _TIGHTEN_ITER = 300  # interior-point iterations at most for it
 _LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)
-# nodes from which a free frame inside the envelope starts with the interior-point pass: on the held-scale
-# relaxations of hex 30 x 60 to 50 x 97 (3,721-9,898 nodes) the first LM pass missed every time (K = 2, 3), and
-# the interior-point pass after it was the result; first, it is the same result 25-70 s sooner. Below, the LM
-# pass often meets the band on the surface (hex 15 x 30, 25 x 50 K = 3) where the interior-point pass ends
-# 2.5-4.2 mm off it (docs/rationalize.md, session 15)
+# nodes from which a free frame inside the envelope starts with the interior-point pass: on held-scale
+# relaxations of 3,321-9,898 nodes the first LM pass missed on 5 of 6 (thesis hex 30 x 60 to 50 x 97, K = 2, 3;
+# hypar 25 x 100), where the interior-point pass after it gave the result (first: the same result 25-70 s
+# sooner), and on the sixth (vault 20 x 80) the interior-point pass met the band on the surface in 6 s against
+# 57 s. Below, the LM pass often meets it on the surface (thesis hex 15 x 30, 25 x 50, K = 3) where the
+# interior-point pass ends 2.5-4.2 mm off (docs/rationalize.md, session 15)
 _LIFTED_FIRST_FROM = 3_000
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
@@ -675,8 +676,8 @@ def rationalize(
         stays within 1 % of its start). Its report is ``report["interior_point_pass"]`` (None if none ran) and
         the pass's record in ``report["stages"]`` when it is the best; a feasible interior-point pass is
         tightened and ends the passes. With a free boundary, a start strictly inside the envelope and 3,000
-        nodes or more, the interior-point pass is the first (there the first LM pass missed on every frame
-        measured, docs/rationalize.md).
+        nodes or more, the interior-point pass is the first (there the first LM pass missed on 5 of the 6
+        frames measured, docs/rationalize.md).
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
         ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
         the surface, which one target fits — unless its lengths already fit K targets (one for ``cover`` or a
