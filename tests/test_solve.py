@@ -241,7 +241,7 @@ def test_invariants_fixed_boundary(thesis):
     rat = hf.rationalize(f, thesis, lengths=4, tol=0.1, boundary="fixed")
     np.testing.assert_array_equal(f.nodes, nodes_before)  # input untouched
     np.testing.assert_array_equal(rat.frame.nodes[f.boundary], f.nodes[f.boundary])  # fixed nodes unmoved
-    assert rat.targets.size <= 4
+    assert rat.targets.size <= 4 and np.all(np.diff(rat.targets) > 0)  # ascending, as documented
     assert rat.assignment.shape == (f.n_struts,) and rat.assignment.dtype == np.int64
     assert rat.deviation.shape == (f.n_nodes,) and rat.displacement.shape == (f.n_nodes, 3)
     err = np.abs(hf.metrics.strut_lengths(rat.frame) - rat.targets[rat.assignment])
@@ -606,6 +606,7 @@ def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypa
     rep = rat.report
     assert rep["interior_point_pass"] == 1 and rep["best_pass"] == 1 and rat.converged, rep["reason"]
     assert rep["max_length_error"] <= 0.1 and rep["quality"]["ok"] and len(rat.targets) == 2
+    assert rat.targets[0] < rat.targets[1]  # ascending after the tightening too
     assert rep["stages"][0]["interior_point"]["reason"].startswith("solved")
     slide = hf.rationalize(f, thesis, lengths=2, boundary="slide", max_iter=10, restarts=0).report
     assert slide["interior_point_pass"] is None and slide["passes"] == 1

@@ -789,12 +789,13 @@ def rationalize(
                 done["reason"] = "the best pass is not strictly inside the band and the envelope"
                 return done
             new_c = frame.with_nodes(out[0], out[1])
-            rep_t = _report(frame, new_c, surface, out[2], assign_c, t, angles, {})[0]
+            tg_t, assign_t = _compact(out[2], assign_c)  # the targets, ascending again: free ones may cross
+            rep_t = _report(frame, new_c, surface, tg_t, assign_t, t, angles, {})[0]
             better = rep_t["struts_outside_tol"] == 0 and rep_t["envelope_ok"] and rep_t["deviation_max"] < merit[2]
             done.update(out[3], deviation_max_after=rep_t["deviation_max"], adopted=bool(better))
             total_iters += out[3]["iterations"]
             if better:
-                best = ((False, 0, rep_t["deviation_max"]), new_c, out[2], assign_c, info_c, att)
+                best = ((False, 0, rep_t["deviation_max"]), new_c, tg_t, assign_t, info_c, att)
             return done
 
         for attempt in range(int(restarts) + 1):
