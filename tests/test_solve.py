@@ -596,8 +596,8 @@ def test_report_names_the_lm_factorisation(monkeypatch):
 
 def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypatch):
     """From _LIFTED_FIRST_FROM nodes on (lowered here to fit hex 10 x 10, 231 nodes, inside the envelope), a
-    free frame starts with the interior-point pass, which meets the band and the envelope; below it, or with
-    another boundary, the LM pass comes first."""
+    free frame starts with the interior-point pass, which meets the band and the envelope; below it, with
+    another boundary, or from a start that already fits its targets, the LM pass comes first."""
     f = hf.tessellate(thesis, cells=(10, 10))
     small = hf.rationalize(f, thesis, lengths=2, boundary="free", relaxed_start=False).report
     assert small["interior_point_pass"] is None and small["converged"]
@@ -610,3 +610,8 @@ def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypa
     assert rep["stages"][0]["interior_point"]["reason"].startswith("solved")
     slide = hf.rationalize(f, thesis, lengths=2, boundary="slide", max_iter=10, restarts=0).report
     assert slide["interior_point_pass"] is None and slide["passes"] == 1
+    # a start that already fits its targets (the free relaxation's one length) is left to the LM pass's polish
+    even = hf.relax(f, thesis, "equalize", "free").frame
+    assert np.ptp(hf.metrics.strut_lengths(even)) < 0.1
+    fits = hf.rationalize(even, thesis, lengths=2, boundary="free", relaxed_start=False).report
+    assert fits["interior_point_pass"] is None and fits["converged"] and len(fits["targets"]) == 1

@@ -14,7 +14,8 @@
     folds a cell restarts the passes from the input with corner-turn hinges holding every cell convex. The
     first pass that misses from a start inside the envelope is followed by an interior-point pass from that
     start, every strut's band, node angle and cell corner a constraint (:mod:`hexframe.solve_lifted`); on a
-    free frame of 3,000 nodes or more that starts inside the envelope it is the first pass.
+    free frame of 3,000 nodes or more that starts inside the envelope, its lengths not yet within the
+    tolerance of their targets, it is the first pass.
 ``thesis``
     The seed's particle-spring release (Appendix III), see :mod:`hexframe.release`.
 """
@@ -675,9 +676,9 @@ def rationalize(
         squared offsets from the surface minimised; with a free boundary the free targets' strut-weighted mean
         stays within 1 % of its start). Its report is ``report["interior_point_pass"]`` (None if none ran) and
         the pass's record in ``report["stages"]`` when it is the best; a feasible interior-point pass is
-        tightened and ends the passes. With a free boundary, a start strictly inside the envelope and 3,000
-        nodes or more, the interior-point pass is the first (there the first LM pass missed on 5 of the 6
-        frames measured, docs/rationalize.md).
+        tightened and ends the passes. With a free boundary, a start strictly inside the envelope whose lengths
+        do not fit their targets yet and 3,000 nodes or more, the interior-point pass is the first (there the
+        first LM pass missed on 5 of the 6 frames measured, docs/rationalize.md).
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
         ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
         the surface, which one target fits — unless its lengths already fit K targets (one for ``cover`` or a
@@ -774,7 +775,10 @@ def rationalize(
         # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
         lifted_at, lifted_ran = None, None
         if boundary == "free" and frame.n_nodes >= _LIFTED_FIRST_FROM and _inside(origin, surface, angles):
-            lifted_at = 0
+            # unless the start already fits its targets (a one-length relaxation: the LM pass only polishes it,
+            # 0.2 s against 1.4 s on dome hex 40 x 40)
+            misfit = metrics.strut_lengths(origin) - clus_origin.targets[clus_origin.assignment]
+            lifted_at = 0 if np.abs(misfit).max() > t else None
 
         def tighten_best():
             """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
