@@ -57,6 +57,19 @@ def _interior_pass(srf, frame, boundary: str, label: str) -> None:
          "linear in n", "", None)
 
 
+def _whole(srf, frame, label: str) -> None:
+    """The whole rationalisation, K = 3 free, from a held-scale relaxation as ``hexframe run`` does it (every
+    pass, restart and tightening rationalize chooses): time, passes and what came out."""
+    t0 = time.perf_counter()
+    rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="free", relaxed_start=False)
+    t = time.perf_counter() - t0
+    rep = rat.report
+    emit("rationalize", f"{label}: {frame.n_nodes:,} nodes, K=3 free, the whole run", t, "s", "",
+         reference_note(f"converged={rep['converged']}, {rep['passes']} passes (interior-point pass: "
+                        f"{rep['interior_point_pass']}), {rep['iterations']} it, max|L-t| "
+                        f"{rep['max_length_error']:.3g}, deviation max {rep['deviation_max']:.3g} mm"), None)
+
+
 def _kernels(srf, frame) -> None:
     """Time one LM iteration's kernels on ``frame``: residuals + Jacobian, and one factorisation of J^T J + lam D
     by qdldl's LDL^T, by CHOLMOD and by PARDISO where MKL is installed (what the solver uses at this size then,
@@ -150,6 +163,7 @@ def main() -> None:
         f = hf.tessellate(srf, cells=(50, 97))
         held = hf.relax(f, srf, "equalize", "free", target_length=float(hf.metrics.strut_lengths(f).mean())).frame
         _interior_pass(srf, held, "free", "hex 50x97 held-scale free relaxation (as hexframe run)")
+        _whole(srf, held, "hex 50x97 from its held-scale free relaxation (as hexframe run)")
         big = hf.tessellate(srf, cells=(158, 316))
         _case(srf, big, 10, "hex 158x316 (a real run, capped)", None)
         _kernels(srf, big)
