@@ -9,6 +9,7 @@ from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
 from hexframe.release import release
 from hexframe.solve import slide_roles
+from hexframe.solve_lifted import WIDE_SCALE_SHARE
 from hexframe.surface import examples
 
 # --- Jacobians -----------------------------------------------------------------------------------------------
@@ -615,3 +616,26 @@ def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypa
     assert np.ptp(hf.metrics.strut_lengths(even)) < 0.1
     fits = hf.rationalize(even, thesis, lengths=2, boundary="free", relaxed_start=False).report
     assert fits["interior_point_pass"] is None and fits["converged"] and len(fits["targets"]) == 1
+
+
+def test_an_interior_point_pass_off_the_surface_runs_again_with_the_wider_scale(thesis, monkeypatch):
+    """Hex 15 x 30 relaxed free at its drawn mean length, K = 3, the interior-point pass first (_LIFTED_FIRST_FROM
+    lowered to its 961 nodes): held within SCALE_SHARE its tightened result is about 4 mm off the surface, more
+    than _WIDEN_ABOVE tolerances, so it runs once more from the same start with the mean held within
+    WIDE_SCALE_SHARE, which lands on the surface and is returned."""
+    f = hf.tessellate(thesis, cells=(15, 30))
+    start = hf.relax(f, thesis, "equalize", "free", target_length=float(hf.metrics.strut_lengths(f).mean())).frame
+    monkeypatch.setattr(hf.solve, "_LIFTED_FIRST_FROM", f.n_nodes)
+    rat = hf.rationalize(start, thesis, lengths=3, boundary="free", relaxed_start=False)
+    rep, wide = rat.report, rat.report["wider_scale"]
+    assert rat.converged and rep["max_length_error"] <= 0.1 and rep["quality"]["ok"], rep["reason"]
+    assert rep["interior_point_pass"] == 1 and rep["passes"] == 2 and rep["best_pass"] == 2
+    assert wide["pass"] == 2 and wide["scale_share"] == WIDE_SCALE_SHARE and wide["converged"] and wide["adopted"]
+    assert wide["deviation_max_before"] > hf.solve._WIDEN_ABOVE * 0.1
+    assert rep["deviation_max"] == pytest.approx(wide["deviation_max"]) and rep["deviation_max"] < 1e-3
+    ip = rep["stages"][0]["interior_point"]
+    assert ip["scale_share"] == WIDE_SCALE_SHARE
+    assert ip["mean_bounds"][1] / ip["mean_bounds"][0] == pytest.approx((1 + WIDE_SCALE_SHARE) / (1 - WIDE_SCALE_SHARE))
+    mean = np.bincount(rat.assignment) @ rat.targets / rat.assignment.size
+    assert ip["mean_bounds"][0] - 1e-6 <= mean <= ip["mean_bounds"][1] + 1e-6
+    assert np.all(np.diff(rat.targets) > 0)

@@ -77,6 +77,7 @@ def test_lifted_pass_meets_the_band_with_the_envelope_and_the_scale(thesis):
     assert q["ok"] and q["inverted_cells"] == 0 and q["self_intersecting_cells"] == 0
     share = np.bincount(assign, minlength=tg.size) / assign.size
     assert abs(share @ tg / (share @ clus.targets) - 1.0) <= SCALE_SHARE + 1e-9
+    assert rec["scale_share"] == SCALE_SHARE
     assert np.any(np.abs(tg - clus.targets) > 0.1)  # the targets moved with the nodes
 
 

@@ -40,7 +40,15 @@ from .frame import Frame
 from .interior import IPSettings, interior_point
 from .optim import LMSettings, factorize, levenberg_marquardt, resolve_solver
 from .relax import held_parameters, relax
-from .solve_lifted import corner_limit, corner_turn_values, corner_turns, lifted_pass, target_mean
+from .solve_lifted import (
+    SCALE_SHARE,
+    WIDE_SCALE_SHARE,
+    corner_limit,
+    corner_turn_values,
+    corner_turns,
+    lifted_pass,
+    target_mean,
+)
 from .solve_terms import (
     Terms,
     angle,
@@ -196,6 +204,9 @@ _LIFTED_ITER = 400  # interior-point iterations at most per round of the interio
 # 57 s. Below, the LM pass often meets it on the surface (thesis hex 15 x 30, 25 x 50, K = 3) where the
 # interior-point pass ends 2.5-4.2 mm off (docs/rationalize.md, session 15)
 _LIFTED_FIRST_FROM = 3_000
+# a free interior-point pass whose best result (tightened) leaves a node more than this many tolerances off the
+# surface is run once more from its start with the scale held within WIDE_SCALE_SHARE (solve_lifted)
+_WIDEN_ABOVE = 10.0
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
     # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
@@ -428,12 +439,12 @@ def _inside(frame: Frame, surface, angles: tuple[float, float]) -> bool:
 
 
 def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray, tol: float,
-            angles: tuple[float, float], max_iter: int, callback=None
+            angles: tuple[float, float], max_iter: int, scale_share: float = SCALE_SHARE, callback=None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict] | None:
     """The interior-point pass (:mod:`hexframe.solve_lifted`) from ``frame`` with ``clus``'s targets and
     assignment: x (n, 3), uv (n, 2), targets, assignment and figures as :func:`_solve`'s, or None when
-    ``frame`` is not strictly inside the envelope. A free boundary holds the free targets' mean. ``callback``
-    as rationalize's (stage "interior point")."""
+    ``frame`` is not strictly inside the envelope. A free boundary holds the free targets' mean within
+    ``scale_share`` of its start. ``callback`` as rationalize's (stage "interior point")."""
     n, k = frame.n_nodes, clus.k
     z = np.concatenate([_foot_offsets(frame, surface).ravel(), clus.targets.astype(np.float64)])
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
@@ -442,7 +453,7 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
     cb = None if callback is None else (
         lambda it, cost: callback({"stage": "interior point", "iteration": it, "cost": cost}))
     out = lifted_pass(prob, terms, z, clus.assignment, tol=tol, angles=angles, max_iter=max_iter,
-                      hold_scale=boundary == "free", callback=cb)
+                      hold_scale=boundary == "free", scale_share=scale_share, callback=cb)
     if out is None:
         return None
     uvh, tg = prob.split(out[0])
@@ -676,7 +687,10 @@ def rationalize(
         squared offsets from the surface minimised; with a free boundary the free targets' strut-weighted mean
         stays within 1 % of its start). Its report is ``report["interior_point_pass"]`` (None if none ran) and
         the pass's record in ``report["stages"]`` when it is the best; a feasible interior-point pass is
-        tightened and ends the passes. With a free boundary, a start strictly inside the envelope whose lengths
+        tightened and ends the passes — unless, with a free boundary, it leaves a node more than 10 ``tol`` off
+        the surface: then it runs once more from the same start with the mean held within 5 %, and the better
+        of the two is kept (``report["wider_scale"]``: that pass, its result and whether it was adopted; None
+        if it did not run). With a free boundary, a start strictly inside the envelope whose lengths
         do not fit their targets yet and 3,000 nodes or more, the interior-point pass is the first (there the
         first LM pass missed on 5 of the 6 frames measured, docs/rationalize.md).
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
@@ -772,26 +786,28 @@ def rationalize(
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
 
-        # the pass chosen to be the interior-point one (solve_lifted), and the one that was (None: none)
-        lifted_at, lifted_ran = None, None
+        # the pass chosen to be the interior-point one (solve_lifted), the last one that was and the first
+        # (None: none); the record of its run with the wider scale (None: none)
+        lifted_at, lifted_ran, lifted_first, widened = None, None, None, None
         if boundary == "free" and frame.n_nodes >= _LIFTED_FIRST_FROM and _inside(origin, surface, angles):
             # unless the start already fits its targets (a one-length relaxation: the LM pass only polishes it,
             # 0.2 s against 1.4 s on dome hex 40 x 40)
             misfit = metrics.strut_lengths(origin) - clus_origin.targets[clus_origin.assignment]
             lifted_at = 0 if np.abs(misfit).max() > t else None
 
-        def tighten_best():
-            """Spend the tolerance on the surface from the best pass; ``best`` takes the result if better."""
-            nonlocal best, total_iters
-            merit, cand, tg_c, assign_c, info_c, att = best
+        def tighten_entry(entry) -> tuple[dict, tuple]:
+            """Spend the tolerance on the surface from a pass's ``entry`` (merit, frame, targets, assignment,
+            figures, pass index): the record and the entry, replaced by the result if that is better."""
+            nonlocal total_iters
+            merit, cand, tg_c, assign_c, info_c, att = entry
+            ip = info_c["stages"][0].get("interior_point") if info_c["stages"] else None
             out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_for(tg_c),
-                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=att == lifted_ran,
-                           mean_bounds=info_c["stages"][0]["interior_point"]["mean_bounds"] if att == lifted_ran
-                           else None)  # the interior-point pass's scale bound, kept by its tightening
+                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=ip is not None,
+                           mean_bounds=None if ip is None else ip["mean_bounds"])  # an interior-point pass's
             done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
             if out is None:
                 done["reason"] = "the best pass is not strictly inside the band and the envelope"
-                return done
+                return done, entry
             new_c = frame.with_nodes(out[0], out[1])
             tg_t, assign_t = _compact(out[2], assign_c)  # the targets, ascending again: free ones may cross
             rep_t = _report(frame, new_c, surface, tg_t, assign_t, t, angles, {})[0]
@@ -799,15 +815,24 @@ def rationalize(
             done.update(out[3], deviation_max_after=rep_t["deviation_max"], adopted=bool(better))
             total_iters += out[3]["iterations"]
             if better:
-                best = ((False, 0, rep_t["deviation_max"]), new_c, tg_t, assign_t, info_c, att)
+                return done, ((False, 0, rep_t["deviation_max"]), new_c, tg_t, assign_t, info_c, att)
+            return done, entry
+
+        def tighten_best() -> dict:
+            """:func:`tighten_entry` on the best pass so far; ``best`` takes the result if better."""
+            nonlocal best
+            done, best = tighten_entry(best)
             return done
 
         for attempt in range(int(restarts) + 1):
             solved = None
             if attempt == lifted_at:
                 solved = _lifted(current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets),
-                                 tol=t, angles=angles, max_iter=_LIFTED_ITER, callback=callback)
-                lifted_ran = None if solved is None else attempt
+                                 tol=t, angles=angles, max_iter=_LIFTED_ITER,
+                                 scale_share=SCALE_SHARE if widened is None else WIDE_SCALE_SHARE, callback=callback)
+                if solved is not None:
+                    lifted_ran = attempt
+                    lifted_first = attempt if lifted_first is None else lifted_first
             if solved is None:
                 solved = _solve(
                     current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
@@ -825,14 +850,31 @@ def rationalize(
             # infeasible first, then the count of what misses (struts, angles, folded cells), then the deviation
             merit = (not (rep_c["struts_outside_tol"] == 0 and rep_c["envelope_ok"]),
                      rep_c["struts_outside_tol"] + q["angle_violations"] + folded, rep_c["deviation_max"])
+            before, entry = best, (merit, cand, tg_c, assign_c, info, attempt)
             if best is None or merit < best[0]:
-                best = (merit, cand, tg_c, assign_c, info, attempt)
+                best = entry
+            if attempt == lifted_ran != lifted_first:  # the wider scale's pass: tightened first, then compared
+                done = {"ran": False}
+                if tighten and not merit[0] and merit[2] > _TIGHTEN_ABOVE:
+                    done, entry = tighten_entry(entry)
+                best = entry if entry[0] < before[0] else before
+                widened.update(converged=not entry[0][0], deviation_max=float(entry[0][2]), adopted=best is entry)
+                if best is entry:
+                    tightened, tightened_pass = done, attempt
+                break
             if not merit[0]:  # feasible: go on only while the worst deviation still falls by more than 5%
                 if merit[2] <= precision or (last_dev is not None and merit[2] >= 0.95 * last_dev):
                     break
                 if attempt == lifted_ran:  # its deviation is already least for its band: the tightening's turn
                     if tighten and tightened_pass is None and merit[2] > _TIGHTEN_ABOVE and best[5] == attempt:
                         tightened, tightened_pass = tighten_best(), attempt
+                    if (best[0][2] > _WIDEN_ABOVE * t and attempt < int(restarts)
+                            and info["stages"][0]["interior_point"]["mean_bounds"] is not None):
+                        # still far off the surface: once more from its start, the scale held less tightly
+                        widened = {"pass": attempt + 2, "scale_share": WIDE_SCALE_SHARE,
+                                   "deviation_max_before": float(best[0][2])}
+                        lifted_at, current, clus_a = attempt + 1, origin, clus_origin
+                        continue
                     break
                 # the first feasible pass off the surface: the tightening may bring it on (then no more passes)
                 if tighten and tightened_pass is None and merit[2] > _TIGHTEN_ABOVE and best[5] == attempt:
@@ -878,7 +920,8 @@ def rationalize(
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "convex_cells_from_pass": None if convex_from is None else convex_from + 1,
-                 "interior_point_pass": None if lifted_ran is None else lifted_ran + 1,
+                 "interior_point_pass": None if lifted_first is None else lifted_first + 1,
+                 "wider_scale": widened,
                  "relaxed_start": relaxed,
                  "immovable_struts": int(stuck.sum()),
                  "immovable_targets": cover_count(lens0[stuck], t),

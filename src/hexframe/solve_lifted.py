@@ -45,7 +45,7 @@ from .solve_terms import (
 
 __all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "corner_turns", "corner_turn_values", "corner_limit",
            "target_mean", "scale_bounds",
-           "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE"]
+           "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE", "WIDE_SCALE_SHARE"]
 
 BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau and for the tightening after it
 # w, the band excess's weight against the nodes' offsets (both surface units), round by round: each round starts
@@ -56,6 +56,11 @@ BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau an
 TAU_WEIGHTS = (1e2, 1e3, 1e4)
 TAU_DONE = 0.25  # a round is enough once tau is at most this share of tol (band + tau <= 0.75 tol)
 SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, a share of its start
+# the share of a second pass where the first leaves nodes far off the surface (hexframe.solve): within 1 % the
+# pass left thesis hex 20 x 40 K = 2, 30 x 60 K = 3, 40 x 80 K = 3 / 2 at 4.35 / 3.86 / 4.05 / 4.56 mm, within
+# 5 % at 1.8e-9 / 5.4e-9 / 1.2e-10 / 1.85 mm (docs/rationalize.md, session 16). Not the first share: on hex
+# 50 x 97 K = 3 1 % met the surface (4.6e-9 mm) and 5 % left 1.38 mm; the path, not the end, feels the bound
+WIDE_SCALE_SHARE = 0.05
 _TURN_ROOM = 0.02  # a corner's turn sine may fall this far below its start where that is below 0
 _TURN_OFF = 2.0  # solve_terms.turn with turn_min above every sine is 2 - sine with its Jacobian everywhere
 
@@ -85,11 +90,10 @@ def target_mean(n: int, assignment: np.ndarray, targets: np.ndarray) -> tuple[np
     return np.array([share @ targets]), np.zeros(targets.size, dtype=np.int64), 3 * n + np.arange(targets.size), share
 
 
-def scale_bounds(assignment: np.ndarray, targets: np.ndarray) -> tuple[float, float]:
-    """The bounds the pass holds :func:`target_mean` in: ``SCALE_SHARE`` either side of its value at
-    ``targets``."""
+def scale_bounds(assignment: np.ndarray, targets: np.ndarray, share: float = SCALE_SHARE) -> tuple[float, float]:
+    """The bounds the pass holds :func:`target_mean` in: ``share`` of its value at ``targets`` either side."""
     mean = float(target_mean(0, assignment, targets)[0][0])
-    return mean * (1 - SCALE_SHARE), mean * (1 + SCALE_SHARE)
+    return mean * (1 - share), mean * (1 + share)
 
 
 @dataclass(frozen=True)
@@ -115,7 +119,7 @@ class LiftedProblem:
 
 def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float,
                    angles: tuple[float, float], hold_scale: bool, weight: float = TAU_WEIGHTS[0],
-                   origin: np.ndarray | None = None) -> LiftedProblem | None:
+                   origin: np.ndarray | None = None, scale_share: float = SCALE_SHARE) -> LiftedProblem | None:
     """The pass's problem from ``z0`` (see the module's docstring).
 
     Parameters
@@ -126,7 +130,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     z0 : (3n + K,) float, the start's ``[u, v, h per node, targets]``
     assignment : (m,) int64, each strut's class (held)
     tol : the rationalisation's tolerance (surface units); angles : (min, max) degrees
-    hold_scale : bound the free targets' strut-weighted mean
+    hold_scale : bound the free targets' strut-weighted mean, within ``scale_share`` of its value at the origin
     weight : w, tau's weight
     origin : (3n + K,) the vector the corner-turn and scale bounds are measured from (default z0: the pass's
         first round; later rounds start elsewhere but keep its bounds)
@@ -153,7 +157,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     tau0 = max(float(np.abs(err0).max(initial=0.0)) - band, 0.0) + 0.2 * tol
 
     scaled = hold_scale and bool(np.any(prob.colmap[3 * n:] >= 0))
-    mean_bounds = scale_bounds(assignment, tg_o) if scaled else None
+    mean_bounds = scale_bounds(assignment, tg_o, scale_share) if scaled else None
     one, a_idx = np.ones(m), np.arange(m)
     c_lo = np.concatenate([[mean_bounds[0]] if scaled else [], np.full(m, -band), np.full(m, -np.inf),
                            np.full(theta0.size, lo_a), np.full(turn_hi.size, -np.inf)])
@@ -202,20 +206,19 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 
 
 def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float, angles: tuple[float, float],
-                max_iter: int, hold_scale: bool, callback: Callable[[int, float], None] | None = None
-                ) -> tuple[np.ndarray, dict] | None:
+                max_iter: int, hold_scale: bool, scale_share: float = SCALE_SHARE,
+                callback: Callable[[int, float], None] | None = None) -> tuple[np.ndarray, dict] | None:
     """Run the pass from ``z0`` (arguments as :func:`lifted_problem`'s): a round per weight of ``TAU_WEIGHTS``,
     each from the last one's end, until tau is at most ``TAU_DONE * tol``; ``max_iter`` interior-point
     iterations at most per round, ``callback(iteration, cost)`` after each (counted over the rounds). Returns
     the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record (iterations, reason, the
-    band, tau at the start and at each round's end, the scale's bounds, seconds, the linear solver); None when
-    the start is not
-    strictly inside the node-angle envelope."""
+    band, tau at the start and at each round's end, the scale's share and bounds, seconds, the linear solver);
+    None when the start is not strictly inside the node-angle envelope."""
     z, done, record = z0, 0, {"iterations": 0, "seconds": 0.0, "tau_rounds": []}
     step = None if callback is None else (lambda it, cost: callback(done + it, cost))
     for weight in TAU_WEIGHTS:
         lp = lifted_problem(prob, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
-                            weight=weight, origin=z0)
+                            weight=weight, origin=z0, scale_share=scale_share)
         if lp is None:
             return None
         settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3,
@@ -226,6 +229,7 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
         done += res.iterations
         record.update(iterations=done, reason=res.reason, band=lp.band, tau=float(res.x[-1]),
                       mean_bounds=None if lp.mean_bounds is None else list(lp.mean_bounds),
+                      scale_share=None if lp.mean_bounds is None else scale_share,
                       seconds=record["seconds"] + res.seconds,
                       linear_solver=resolve_solver(settings.solver, lp.zr0.size, steady=True))
         record["tau_rounds"].append(float(res.x[-1]))
