@@ -64,9 +64,11 @@ def _whole(srf, frame, label: str) -> None:
     rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="free", relaxed_start=False)
     t = time.perf_counter() - t0
     rep = rat.report
+    wide = rep["wider_scale"]
+    wider = "not run" if wide is None else f"pass {wide['pass']}, adopted={wide['adopted']}"
     emit("rationalize", f"{label}: {frame.n_nodes:,} nodes, K=3 free, the whole run", t, "s", "",
          reference_note(f"converged={rep['converged']}, {rep['passes']} passes (interior-point pass: "
-                        f"{rep['interior_point_pass']}), {rep['iterations']} it, max|L-t| "
+                        f"{rep['interior_point_pass']}; wider scale: {wider}), {rep['iterations']} it, max|L-t| "
                         f"{rep['max_length_error']:.3g}, deviation max {rep['deviation_max']:.3g} mm"), None)
 
 
