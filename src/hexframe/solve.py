@@ -703,7 +703,8 @@ def rationalize(
         surface, spend the tolerance on the surface: minimise the nodes' offsets with every strut within
         ``tol - precision`` of its target and every node angle inside ``angles`` (a primal-dual interior point;
         the assignment stays, the targets move unless held). It runs on the first such pass (no more passes
-        if it brings every node within 1e-3) and, if a later pass is better, on the best one. Kept when it
+        if it brings every node within 1e-3), on the wider-scale interior-point pass (see ``restarts``) and,
+        if a later pass is better, on the best one. Kept when it
         lowers the worst deviation; ``report["tighten"]`` says what it did (``after_pass``: which pass). The
         lengths then sit anywhere within the tolerance, not at the targets exactly.
     relaxed_start : bool, optional
