@@ -639,3 +639,9 @@ def test_an_interior_point_pass_off_the_surface_runs_again_with_the_wider_scale(
     mean = np.bincount(rat.assignment) @ rat.targets / rat.assignment.size
     assert ip["mean_bounds"][0] - 1e-6 <= mean <= ip["mean_bounds"][1] + 1e-6
     assert np.all(np.diff(rat.targets) > 0)
+    # every cell corner within the pass's turn bound measured from its start, the tightening included
+    cells = hf.solve._convex_cells(start, thesis, 0.0)
+    terms = st.Terms(start.n_nodes, start.struts, st.angle_triples(start.n_nodes, start.struts), 3,
+                     corners=cells["corners"], axes=cells["axes"])
+    before, after = st.turn_values(terms, start.nodes)[0], st.turn_values(terms, rat.frame.nodes)[0]
+    assert np.all(after >= np.minimum(0.0, before - 0.02) - 1e-9)

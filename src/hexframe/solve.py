@@ -465,29 +465,32 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
 
 def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray, *, boundary: str,
              held_targets: np.ndarray, band: float, angles: tuple[float, float], max_iter: int,
-             convex: bool = False, mean_bounds: tuple[float, float] | None = None
+             convex: Frame | None = None, mean_bounds: tuple[float, float] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict] | None:
     """Spend the tolerance on the surface: minimise sum h^2 (the nodes' offsets from their foot points) with
-    every strut within ``band`` of its target and every node angle inside ``angles`` (``mean_bounds``: and the
-    targets' strut-weighted mean within them, as the interior-point pass holds it; ``convex``: and no cell
-    corner turning over, :func:`hexframe.solve_lifted.corner_turns`, as in the interior-point pass; without
-    them the tightening of hex 50 x 97's interior-point pass brought every node onto the surface but folded a
-    cell; held after every pass, they cost the LM passes' tightenings their reach: thesis num = 20, K = 1
-    slide 40.4 -> 12.9 mm, short of the tenfold cut it makes without), by a primal-dual interior point from the
-    solve's result (:mod:`hexframe.interior`); targets move too unless held, the assignment stays. The length
-    constraints' curvature is modelled (its positive semidefinite Gauss-Newton part): without
-    it the steps along the curved band were cut to 1e-2 and 300 iterations left the thesis grid at num = 20,
-    K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194 (session 4, tightening the last pass).
+    every strut within ``band`` of its target and every node angle inside ``angles``, by a primal-dual interior
+    point from the solve's result (:mod:`hexframe.interior`); targets move too unless held, the assignment stays.
+
+    After an interior-point pass it also keeps that pass's bounds: ``mean_bounds``, the targets' strut-weighted
+    mean; ``convex``, the pass's start, from which every cell corner's turn bound is measured as the pass
+    measures it (:func:`hexframe.solve_lifted.corner_limit`). Without the corner turns the tightening of hex
+    50 x 97's interior-point pass brought every node onto the surface but folded a cell; measured from the
+    tightening's own start, they let each tightening turn corners 0.02 further (81 corners of thesis hex
+    40 x 80, convex at the start, came out reflex to a turn sine of -0.039); held after the LM passes, they
+    cost those tightenings their reach (thesis num = 20, K = 1 slide: 40.4 -> 12.9 mm, short of the tenfold
+    cut it makes without). The length constraints' curvature is modelled (its positive semidefinite
+    Gauss-Newton part): without it the steps along the curved band were cut to 1e-2 and 300 iterations left
+    the thesis grid at num = 20, K = 1 slide at 4.2 mm (19.97 before), with it 0.34 mm in 194 (session 4).
     Returns x (n, 3), uv (n, 2), targets and figures, or None when the result is not strictly inside those
     constraints (nothing to start from)."""
     n, k = frame.n_nodes, targets.size
     uvh = _foot_offsets(frame, surface)
     z = np.concatenate([uvh.ravel(), np.asarray(targets, dtype=np.float64)])
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
-    cells = _convex_cells(frame, surface, 0.0) if convex else {}
+    cells = _convex_cells(convex, surface, 0.0) if convex is not None else {}
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, **cells)
     m, a = frame.n_struts, terms.triples.shape[0]
-    turn_hi = corner_limit(terms, positions(surface, uvh, derivatives=False)[0]) if convex else np.zeros(0)
+    turn_hi = corner_limit(terms, convex.nodes) if convex is not None else np.zeros(0)
     mean_lo, mean_hi = ([], []) if mean_bounds is None else ([mean_bounds[0]], [mean_bounds[1]])
     c_lo = np.concatenate([np.full(m, -band), np.full(a, np.radians(angles[0])), np.full(turn_hi.size, -np.inf),
                            mean_lo])
@@ -505,7 +508,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         uvh_, tg_, (x, dx) = at(zr)
         r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
         blocks = [length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)]
-        blocks += [corner_turns(terms, x, dx)] if convex else []
+        blocks += [corner_turns(terms, x, dx)] if convex is not None else []
         blocks += [target_mean(n, assignment, tg_)] if mean_bounds is not None else []  # last in c
         c, con = assemble(blocks, prob.free_idx.size, prob.colmap)
         return r, jac, c, con
@@ -514,7 +517,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
         uvh_, tg_ = prob.split(prob.full(z, zr))
         x, _ = positions(surface, uvh_, derivatives=False)
         lens = metrics.lengths(x, frame.struts)
-        turns = [corner_turn_values(terms, x)] if convex else []
+        turns = [corner_turn_values(terms, x)] if convex is not None else []
         mean = [target_mean(n, assignment, tg_)[0]] if mean_bounds is not None else []
         return closeness(terms, uvh_)[0], np.concatenate([lens - tg_[assignment], angle_values(terms, x, None)[0],
                                                           *turns, *mean])
@@ -788,8 +791,8 @@ def rationalize(
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
 
         # the pass chosen to be the interior-point one (solve_lifted), the last one that was and the first
-        # (None: none); the record of its run with the wider scale (None: none)
-        lifted_at, lifted_ran, lifted_first, widened = None, None, None, None
+        # (None: none); the record of its run with the wider scale (None: none); each one's start by pass
+        lifted_at, lifted_ran, lifted_first, widened, lifted_starts = None, None, None, None, {}
         if boundary == "free" and frame.n_nodes >= _LIFTED_FIRST_FROM and _inside(origin, surface, angles):
             # unless the start already fits its targets (a one-length relaxation: the LM pass only polishes it,
             # 0.2 s against 1.4 s on dome hex 40 x 40)
@@ -801,10 +804,10 @@ def rationalize(
             figures, pass index): the record and the entry, replaced by the result if that is better."""
             nonlocal total_iters
             merit, cand, tg_c, assign_c, info_c, att = entry
-            ip = info_c["stages"][0].get("interior_point") if info_c["stages"] else None
+            start = lifted_starts.get(att)  # an interior-point pass's: its corner-turn and scale bounds are kept
             out = _tighten(cand, surface, tg_c, assign_c, boundary=boundary, held_targets=held_for(tg_c),
-                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=ip is not None,
-                           mean_bounds=None if ip is None else ip["mean_bounds"])  # an interior-point pass's
+                           band=t - precision, angles=angles, max_iter=_TIGHTEN_ITER, convex=start,
+                           mean_bounds=None if start is None else info_c["stages"][0]["interior_point"]["mean_bounds"])
             done = {"ran": out is not None, "deviation_max_before": float(merit[2]), "after_pass": att + 1}
             if out is None:
                 done["reason"] = "the best pass is not strictly inside the band and the envelope"
@@ -832,7 +835,7 @@ def rationalize(
                                  tol=t, angles=angles, max_iter=_LIFTED_ITER,
                                  scale_share=SCALE_SHARE if widened is None else WIDE_SCALE_SHARE, callback=callback)
                 if solved is not None:
-                    lifted_ran = attempt
+                    lifted_ran, lifted_starts[attempt] = attempt, current
                     lifted_first = attempt if lifted_first is None else lifted_first
             if solved is None:
                 solved = _solve(
