@@ -790,9 +790,9 @@ def rationalize(
         def held_for(tg_c: np.ndarray) -> np.ndarray:  # the targets a solve keeps: all if fixed, else the pins
             return np.full(tg_c.size, True) if fix_targets else np.isin(tg_c, pins)
 
-        # the pass chosen to be the interior-point one (solve_lifted), the last one that was and the first
-        # (None: none); the record of its run with the wider scale (None: none); each one's start by pass
-        lifted_at, lifted_ran, lifted_first, widened, lifted_starts = None, None, None, None, {}
+        # the pass chosen to be the interior-point one (solve_lifted); the start of each that ran, by pass; the
+        # record of its run with the wider scale (None: none)
+        lifted_at, lifted_starts, widened = None, {}, None
         if boundary == "free" and frame.n_nodes >= _LIFTED_FIRST_FROM and _inside(origin, surface, angles):
             # unless the start already fits its targets (a one-length relaxation: the LM pass only polishes it,
             # 0.2 s against 1.4 s on dome hex 40 x 40)
@@ -835,8 +835,7 @@ def rationalize(
                                  tol=t, angles=angles, max_iter=_LIFTED_ITER,
                                  scale_share=SCALE_SHARE if widened is None else WIDE_SCALE_SHARE, callback=callback)
                 if solved is not None:
-                    lifted_ran, lifted_starts[attempt] = attempt, current
-                    lifted_first = attempt if lifted_first is None else lifted_first
+                    lifted_starts[attempt] = current
             if solved is None:
                 solved = _solve(
                     current, surface, clus_a, boundary=boundary, held_targets=held_for(clus_a.targets), angles=angles,
@@ -857,7 +856,7 @@ def rationalize(
             before, entry = best, (merit, cand, tg_c, assign_c, info, attempt)
             if best is None or merit < best[0]:
                 best = entry
-            if attempt == lifted_ran != lifted_first:  # the wider scale's pass: tightened first, then compared
+            if attempt in lifted_starts and widened is not None:  # the wider scale's pass: tightened, then compared
                 done = {"ran": False}
                 if tighten and not merit[0] and merit[2] > _TIGHTEN_ABOVE:
                     done, entry = tighten_entry(entry)
@@ -869,7 +868,7 @@ def rationalize(
             if not merit[0]:  # feasible: go on only while the worst deviation still falls by more than 5%
                 if merit[2] <= precision or (last_dev is not None and merit[2] >= 0.95 * last_dev):
                     break
-                if attempt == lifted_ran:  # its deviation is already least for its band: the tightening's turn
+                if attempt in lifted_starts:  # its deviation is already least for its band: the tightening's turn
                     if tighten and tightened_pass is None and merit[2] > _TIGHTEN_ABOVE and best[5] == attempt:
                         tightened, tightened_pass = tighten_best(), attempt
                     if (best[0][2] > _WIDEN_ABOVE * t and attempt < int(restarts)
@@ -924,7 +923,7 @@ def rationalize(
         extra = {"method": "solve", "cluster": clus.method, "boundary": boundary, **info,
                  "iterations": total_iters, "passes": runs, "best_pass": attempt + 1, "tighten": tightened,
                  "convex_cells_from_pass": None if convex_from is None else convex_from + 1,
-                 "interior_point_pass": None if lifted_first is None else lifted_first + 1,
+                 "interior_point_pass": min(lifted_starts) + 1 if lifted_starts else None,
                  "wider_scale": widened,
                  "relaxed_start": relaxed,
                  "immovable_struts": int(stuck.sum()),
