@@ -9,7 +9,7 @@ from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
 from hexframe.release import release
 from hexframe.solve import slide_roles
-from hexframe.solve_lifted import WIDE_SCALE_SHARE
+from hexframe.solve_lifted import WIDE_SCALE_SHARE, corner_limit, corner_turn_values, target_mean
 from hexframe.surface import examples
 
 # --- Jacobians -----------------------------------------------------------------------------------------------
@@ -636,12 +636,11 @@ def test_an_interior_point_pass_off_the_surface_runs_again_with_the_wider_scale(
     ip = rep["stages"][0]["interior_point"]
     assert ip["scale_share"] == WIDE_SCALE_SHARE
     assert ip["mean_bounds"][1] / ip["mean_bounds"][0] == pytest.approx((1 + WIDE_SCALE_SHARE) / (1 - WIDE_SCALE_SHARE))
-    mean = np.bincount(rat.assignment) @ rat.targets / rat.assignment.size
+    mean = target_mean(0, rat.assignment, rat.targets)[0][0]
     assert ip["mean_bounds"][0] - 1e-6 <= mean <= ip["mean_bounds"][1] + 1e-6
     assert np.all(np.diff(rat.targets) > 0)
     # every cell corner within the pass's turn bound measured from its start, the tightening included
     cells = hf.solve._convex_cells(start, thesis, 0.0)
     terms = st.Terms(start.n_nodes, start.struts, st.angle_triples(start.n_nodes, start.struts), 3,
                      corners=cells["corners"], axes=cells["axes"])
-    before, after = st.turn_values(terms, start.nodes)[0], st.turn_values(terms, rat.frame.nodes)[0]
-    assert np.all(after >= np.minimum(0.0, before - 0.02) - 1e-9)
+    assert np.all(corner_turn_values(terms, rat.frame.nodes) <= corner_limit(terms, start.nodes) + 1e-9)
