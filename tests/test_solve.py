@@ -209,6 +209,33 @@ def test_positions_offset_along_normal(thesis):
     assert np.array_equal(st.positions(thesis, many, derivatives=False)[0], st.positions(thesis, many)[0])
 
 
+def test_positions_on_the_surface(thesis):
+    """With every h = 0 the positions come from the first derivatives alone: the points and their derivatives
+    are the surface's, the same as the general formula's in the limit h -> 0, and the Jacobian of a length
+    block there matches finite differences (which step h off the surface)."""
+    f = hf.tessellate(thesis, cells=(3, 3))
+    n = f.n_nodes
+    # inside the domain (no clamping at its edges) and off the knots (the surface is C1 there)
+    uv = 0.5 + 0.9 * (f.uv - 0.5) + np.random.default_rng(5).normal(0, 1e-3, (n, 2))
+    uvh = np.column_stack([uv, np.zeros(n)])
+    x, dx = st.positions(thesis, uvh)
+    s, su, sv = thesis.first_derivatives(uv[:, 0], uv[:, 1])
+    assert np.array_equal(x, s) and np.array_equal(dx[:, :, 0], su) and np.array_equal(dx[:, :, 1], sv)
+    np.testing.assert_allclose(dx[:, :, 2], thesis.normal(uv[:, 0], uv[:, 1]), atol=1e-15)
+    near = uvh.copy()
+    near[0, 2] = 1e-9  # one node off: the general formula for all
+    np.testing.assert_allclose(st.positions(thesis, near)[1], dx, rtol=0, atol=1e-8 * np.abs(dx).max())
+    terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 1)
+    one = np.zeros(f.n_struts, dtype=np.int64)
+
+    def fun(z):
+        x_, dx_ = st.positions(thesis, z[:-1].reshape(n, 3))
+        return st.assemble([st.length(terms, x_, dx_, z[-1:], one)], 3 * n + 1)
+
+    z = np.append(uvh.ravel(), 50.0)
+    assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * np.abs(fun(z)[1].toarray()).max()
+
+
 # --- tiny frames with known answers ------------------------------------------------------------------------
 
 def test_single_hexagon_pulled_to_one_length():

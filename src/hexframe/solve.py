@@ -399,7 +399,7 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
         terms = Terms(n, frame.struts, triples, k, 1.0, float(w_len), float(w_ang), float(lo), float(hi), **cells)
         if reassign and w_len > 1.0:  # stiff stages: freeze the assignment (nearest target now) to stay smooth
             uvh_, tg_ = prob.split(z)
-            assignment = _assign(positions(surface, uvh_)[0], frame.struts, tg_)
+            assignment = _assign(positions(surface, uvh_, derivatives=False)[0], frame.struts, tg_)
         dynamic = reassign and w_len <= 1.0
         fun = _stage_fun(prob, terms, z, None if dynamic else assignment)
         cb = None if callback is None else (
@@ -420,11 +420,11 @@ def _solve(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targe
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
     uvh, tg = prob.split(z)
     if reassign and schedule[-1][0] <= 1.0:
-        assignment = _assign(positions(surface, uvh)[0], frame.struts, tg)
+        assignment = _assign(positions(surface, uvh, derivatives=False)[0], frame.struts, tg)
     repair = Terms(n, frame.struts, triples, k, 1.0, 1.0, float(np.mean(tg)), float(lo), float(hi))
     z, polish_steps = _polish(prob, z, frame.struts, assignment, precision, repair, np.radians(margin))
     uvh, tg = prob.split(z)
-    x, _ = positions(surface, uvh)
+    x, _ = positions(surface, uvh, derivatives=False)
     # what factorises the LM's damped normal equations at this size (their sparse block: the free targets are
     # eliminated densely)
     solver = resolve_solver("auto", int(prob.free_idx.size) - int(np.count_nonzero(~held_targets)))
@@ -457,7 +457,7 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
     if out is None:
         return None
     uvh, tg = prob.split(out[0])
-    x, _ = positions(surface, uvh)
+    x, _ = positions(surface, uvh, derivatives=False)
     info = {"iterations": out[1]["iterations"], "polish_steps": 0, "stages": [{"interior_point": out[1]}],
             "linear_solver": out[1]["linear_solver"]}
     return x, uvh[:, :2].copy(), tg.copy(), clus.assignment.copy(), info
@@ -537,7 +537,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     res = interior_point(fun, zr, c_lo, c_hi, lower=prob.lower, upper=prob.upper, settings=settings,
                          curvature=curvature, values=values)
     uvh, tg = prob.split(prob.full(z, res.x))
-    x, _ = positions(surface, uvh)
+    x, _ = positions(surface, uvh, derivatives=False)
     info = {"iterations": res.iterations, "reason": res.reason, "offset_max_before": float(np.abs(z[2:3 * n:3]).max()),
             "offset_max_after": float(np.abs(uvh[:, 2]).max()),
             "linear_solver": resolve_solver(settings.solver, zr.size, steady=True)}

@@ -46,10 +46,14 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     dx : (n, 3, 3) float, ``dx[:, :, 0] = dx/du``, ``[..., 1] = dx/dv``, ``[..., 2] = dx/dh = N``
     """
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
-    if not derivatives:  # the same operations as below, so the same bits as x with derivatives
+    on_surface = not np.any(h)
+    if not derivatives or on_surface:  # the same operations as below, so the same bits as with derivatives
         s, su, sv = surface.first_derivatives(u, v, clamp=True)
         nn = np.cross(su, sv)
-        return s + h[:, None] * (nn / np.linalg.norm(nn, axis=1)[:, None]), None
+        nrm = nn / np.linalg.norm(nn, axis=1)[:, None]
+        x = s + h[:, None] * nrm
+        # h = 0: the normal's derivatives enter dx only times h, so the second derivatives are not needed
+        return x, (np.stack([su, sv, nrm], axis=2) if derivatives else None)
     s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
     nn = np.cross(su, sv)
     ln = np.linalg.norm(nn, axis=1)[:, None]
