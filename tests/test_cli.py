@@ -336,6 +336,18 @@ def test_auto_lengths_with_a_fixed_boundary_starts_where_the_immovable_struts_al
     assert rc == 0 and s["ok"]  # measured: K = 6, 7, 8 miss, 9 succeeds
 
 
+def test_a_miss_from_the_struts_a_fixed_boundary_holds_says_so(tmp_path, capsys):
+    """One length asked of a frame whose struts between fixed boundary nodes need several: exit 1, and the
+    warning (and the summary's flags) give the cause beside the misses."""
+    out = tmp_path / "out"
+    rc, _, stderr = _run(capsys, "run", *SMALL, "--boundary", "fixed", "--lengths", "1", "--relax", "none",
+                         "--out", str(out))
+    s = _summary(out)
+    assert rc == 1 and not s["ok"]
+    cause = [f for f in s["flags"] if "boundary holds in place" in f]
+    assert len(cause) == 1 and cause[0].endswith("(1 asked for)") and cause[0] in stderr
+
+
 def test_free_boundary_keeps_the_frames_scale_unless_asked(tmp_path, capsys):
     """The thesis surface's default hex frame with a free boundary: by default the relaxation holds the mean
     strut length at the drawn one's, so the frame keeps its extent (measured: one length of 56.04 mm, 97 % of

@@ -546,6 +546,19 @@ def test_fixed_boundary_names_the_struts_it_cannot_change(thesis, seed_frame):
     assert "2 strut(s) join two nodes the 'fixed' boundary holds in place" in rat.report["reason"]
 
 
+def test_immovable_reason_says_what_the_held_struts_take():
+    """The sentence a failure's reason (and the CLI's flags) gives: none without immovable struts; how many
+    targets they need when K is too few; which targets they hold, and what that leaves, when they were pinned."""
+    base = {"k": 3, "boundary": "fixed", "counts": [2, 1000, 655], "immovable_targets": 2}
+    assert hf.solve.immovable_reason({**base, "immovable_struts": 0, "pinned_targets": []}) is None
+    need = hf.solve.immovable_reason({**base, "k": 1, "counts": [1657], "immovable_struts": 2, "pinned_targets": []})
+    assert need.endswith("cannot change, and they alone need 2 targets (1 asked for)")
+    held = hf.solve.immovable_reason({**base, "immovable_struts": 2, "pinned_targets": [38.8335, 39.8919]})
+    assert held.startswith("2 strut(s) join two nodes the 'fixed' boundary holds in place")
+    assert held.endswith("2 of the 3 targets are held at their lengths (38.834, 39.892 mm), leaving 1 for the "
+                         "other 1,655 struts")
+
+
 def test_immovable_struts_get_pinned_targets(thesis):
     """With more targets than the immovable struts need, they get their own targets, held during the solve."""
     f = hf.tessellate(thesis, cells=(4, 4))

@@ -756,6 +756,11 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
                      f"{s.angles[0]:g}-{s.angles[1]:g} deg, {q['inverted_cells']} inverted cells, "
                      f"{q['self_intersecting_cells']} self-intersecting cells, {q['outside_domain']} nodes outside "
                      "the domain")
+    from .solve import immovable_reason
+
+    held = immovable_reason(r.rationalize_report) if not check["ok"] and s.method == "solve" else None
+    if held:
+        flags.append(held)
     summary = {
         "hexframe": __version__,
         "ok": check["ok"],

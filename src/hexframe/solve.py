@@ -62,7 +62,8 @@ from .solve_terms import (
     turn,
 )
 
-__all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts"]
+__all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts",
+           "immovable_reason"]
 
 log = logging.getLogger("hexframe")
 
@@ -130,6 +131,21 @@ def _pins(stuck_lengths: np.ndarray, lengths, tol: float, cluster_method: str, t
         return np.zeros(0)
     pins = cluster(stuck_lengths, None, "cover", tol).targets
     return pins if pins.size < int(lengths) else np.zeros(0)
+
+
+def immovable_reason(report: dict) -> str | None:
+    """What the struts between held nodes cost a solve (from its report): None when there are none, else how
+    many targets they need (when more than K) or hold, and how many that leaves the other struts."""
+    stuck, pins, k = report.get("immovable_struts", 0), report.get("pinned_targets", []), report["k"]
+    if not stuck:
+        return None
+    head = (f"{stuck} strut(s) join two nodes the {report['boundary']!r} boundary holds in place, so their lengths "
+            "cannot change")
+    if not pins:
+        return f"{head}, and they alone need {report['immovable_targets']} targets ({k} asked for)"
+    held = ", ".join(f"{p:.3f}" for p in pins)
+    return (f"{head}: {len(pins)} of the {k} targets are held at their lengths ({held} mm), leaving "
+            f"{k - len(pins)} for the other {sum(report['counts']) - stuck:,} struts")
 
 
 def _check_settings(frame, lengths, tol, boundary, method, cluster_method, targets, angles, precision):
@@ -944,10 +960,8 @@ def rationalize(
                            f"(worst {report['max_length_error']:.4g})")
             if not report["envelope_ok"]:
                 why.append("quality envelope violated")
-            if report.get("immovable_struts", 0) and not report.get("pinned_targets"):
-                why.append(f"{report['immovable_struts']} strut(s) join two nodes the {boundary!r} boundary holds "
-                           f"in place, so their lengths cannot change, and they alone need "
-                           f"{report['immovable_targets']} of the {tg.size} targets")
+            if immovable_reason(report):
+                why.append(immovable_reason(report))
             report["reason"] = "; ".join(why)
     report["seconds"] = time.perf_counter() - t_start
     log.info("rationalize(%s): K=%d, max |L-t| %.3g, deviation max %.3g, %s", method, tg.size,
