@@ -401,3 +401,16 @@ def test_constrained_values_are_the_constrained_values_bit_for_bit(thesis, bound
     r, _, c, _ = prob.constrained(x)
     r2, c2 = prob.constrained_values(x)
     assert np.array_equal(r, r2) and np.array_equal(c, c2)
+
+
+def test_relax_result_repr_is_a_summary():
+    """In a notebook the result shows its figures at a glance, not the whole report."""
+    srf = hf.load_surface("thesis")
+    f = hf.tessellate(srf, layout="thesis", num=12)
+    r = hf.relax(f, srf, "equalize", "slide")
+    text = repr(r)
+    b, a = r.report["before"], r.report["after"]
+    assert text.startswith(f"RelaxResult(frame={r.frame!r}, method='equalize', boundary='slide', ")
+    assert f"std {b['std']:.4g} -> {a['std']:.4g}" in text and f"{b['variations']} -> {a['variations']}" in text
+    assert f"converged={r.report['converged']}, {r.report['iterations']} iterations)" in text
+    assert len(text) < 400 and "history" not in text and "movement" not in text

@@ -684,3 +684,14 @@ def test_an_interior_point_pass_off_the_surface_runs_again_with_the_wider_scale(
     terms = st.Terms(start.n_nodes, start.struts, st.angle_triples(start.n_nodes, start.struts), 3,
                      corners=cells["corners"], axes=cells["axes"])
     assert np.all(corner_turn_values(terms, rat.frame.nodes) <= corner_limit(terms, start.nodes) + 1e-9)
+
+
+def test_rationalization_repr_is_a_summary(thesis):
+    """In a notebook the result shows its targets and figures at a glance, not the arrays and the report."""
+    f = hf.tessellate(thesis, layout="thesis", num=12)
+    rat = hf.rationalize(f, thesis, lengths=2, tol=0.1, boundary="slide")
+    text = repr(rat)
+    assert text.startswith(f"Rationalization(frame={rat.frame!r}, method='solve', boundary='slide', targets=[")
+    assert ", ".join(f"{t:.3f}" for t in rat.targets) in text
+    assert f"deviation max {rat.report['deviation_max']:.3g}" in text and f"converged={rat.converged})" in text
+    assert len(text) < 400 and "array" not in text and "report" not in text

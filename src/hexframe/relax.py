@@ -84,6 +84,14 @@ class RelaxResult:
         m.setflags(write=False)
         object.__setattr__(self, "movement", m)
 
+    def __repr__(self) -> str:  # the figures a notebook wants at a glance; the arrays and report are attributes
+        r, (b, a) = self.report, (self.report["before"], self.report["after"])
+        return (f"RelaxResult(frame={self.frame!r}, method={r['method']!r}, boundary={r['boundary']!r}, "
+                f"std {b['std']:.4g} -> {a['std']:.4g}, variations at {r['tol']:g}: {b['variations']} -> "
+                f"{a['variations']}, node angles {a['angle_min']:.1f}-{a['angle_max']:.1f} deg, envelope "
+                f"{'held' if r['envelope_ok'] else 'missed'}, converged={bool(r['converged'])}, "
+                f"{r['iterations']} iterations)")
+
 
 # ----------------------------------------------------------------------------------------------- settings
 def _check_angles(angles) -> tuple[float, float]:

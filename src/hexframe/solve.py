@@ -103,6 +103,14 @@ class Rationalization:
         """True when every strut is within tolerance and the envelope holds."""
         return bool(self.report["converged"])
 
+    def __repr__(self) -> str:  # the figures a notebook wants at a glance; the arrays and report are attributes
+        r = self.report
+        targets = ", ".join(f"{t:.3f}" for t in self.targets)
+        return (f"Rationalization(frame={self.frame!r}, method={r['method']!r}, boundary={r['boundary']!r}, "
+                f"targets=[{targets}], max |L - t| {r['max_length_error']:.3g} (tol {r['tol']:g}), deviation max "
+                f"{r['deviation_max']:.3g}, envelope {'held' if r['envelope_ok'] else 'missed'}, "
+                f"converged={self.converged})")
+
 
 def slide_roles(frame: Frame, surface) -> np.ndarray:
     """Which parameters of each boundary node may move in ``slide`` mode: (n, 2) bool (u free, v free).
