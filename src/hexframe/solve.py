@@ -968,8 +968,9 @@ def rationalize(
                            f"(worst {report['max_length_error']:.4g})")
             if not report["envelope_ok"]:
                 why.append("quality envelope violated")
-            if immovable_reason(report):
-                why.append(immovable_reason(report))
+            held = immovable_reason(report)
+            if held:
+                why.append(held)
             report["reason"] = "; ".join(why)
     report["seconds"] = time.perf_counter() - t_start
     log.info("rationalize(%s): K=%d, max |L-t| %.3g, deviation max %.3g, %s", method, tg.size,

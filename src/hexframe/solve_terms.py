@@ -38,7 +38,8 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     ----------
     surface : NurbsSurface
     uvh : (n, 3) float, foot parameters and normal offset (surface units)
-    derivatives : bool, False for the positions alone (from the surface's first derivatives; dx is None)
+    derivatives : bool, False for the positions alone (from the surface's first derivatives; dx is None). With
+        every h = 0 the derivatives too need only the first derivatives (the normal's enter dx times h)
 
     Returns
     -------
@@ -52,7 +53,6 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
         nn = np.cross(su, sv)
         nrm = nn / np.linalg.norm(nn, axis=1)[:, None]
         x = s + h[:, None] * nrm
-        # h = 0: the normal's derivatives enter dx only times h, so the second derivatives are not needed
         return x, (np.stack([su, sv, nrm], axis=2) if derivatives else None)
     s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
     nn = np.cross(su, sv)
