@@ -1,9 +1,11 @@
 """Rationalisation: the seed's case end to end, and iterations / time / memory for 1e3, 1e4, 1e5-node frames.
 
 1e4 and 1e5 nodes run with capped iteration budgets (40 and 10) and report whether they converged; the
-interior-point pass runs whole from relaxed frames of 1e3 and 1e4 nodes (the latter relaxed first). At 1e5 nodes
-the benchmark also times the two kernels of one LM iteration (residuals + Jacobian, one factorisation of the
-damped normal equations, as the solver does it) and projects a whole solve from them (docs/rationalize.md).
+interior-point pass runs whole from relaxed frames of 1e3 and 1e4 nodes (the latter relaxed first), and two whole
+rationalisations of 1e4-node relaxations (free hex 50 x 97, slide hex 70 x 70) as ``hexframe run`` makes them.
+At 1e5 nodes the benchmark also times the two kernels of one LM iteration (residuals + Jacobian, one
+factorisation of the damped normal equations, as the solver does it) and projects a whole solve from them
+(docs/rationalize.md).
 """
 
 from __future__ import annotations
@@ -70,6 +72,24 @@ def _whole(srf, frame, label: str) -> None:
          reference_note(f"converged={rep['converged']}, {rep['passes']} passes (interior-point pass: "
                         f"{rep['interior_point_pass']}; wider scale: {wider}), {rep['iterations']} it, max|L-t| "
                         f"{rep['max_length_error']:.3g}, deviation max {rep['deviation_max']:.3g} mm"), None)
+
+
+def _sliding(srf, frame) -> None:
+    """The whole rationalisation, K = 3 slide, of a frame relaxed as ``hexframe run`` relaxes it (inside the
+    envelope by SLIDE_START_ROOM from _LIFTED_FIRST_FROM nodes on, so that the interior-point pass comes first);
+    the relaxation is not timed."""
+    angles = hf.solve.start_angles(frame.n_nodes, "slide", (60.0, 165.0))
+    rel = hf.relax(frame, srf, "equalize", "slide", angles=angles).frame
+    t0 = time.perf_counter()
+    rat = hf.rationalize(rel, srf, lengths=3, tol=0.1, boundary="slide")
+    t = time.perf_counter() - t0
+    rep = rat.report
+    emit("rationalize", f"hex 70x70 from its slide relaxation (as hexframe run): {frame.n_nodes:,} nodes, K=3 "
+         "slide, the whole run", t, "s", "",
+         reference_note(f"converged={rep['converged']}, {rep['passes']} passes (interior-point pass: "
+                        f"{rep['interior_point_pass']}), {rep['iterations']} it, max|L-t| "
+                        f"{rep['max_length_error']:.3g}, deviation max {rep['deviation_max']:.3g} mm; relaxed in "
+                        f"[{angles[0]:g}, {angles[1]:g}] deg"), None)
 
 
 def _kernels(srf, frame) -> None:
@@ -166,6 +186,7 @@ def main() -> None:
         held = hf.relax(f, srf, "equalize", "free", target_length=float(hf.metrics.strut_lengths(f).mean())).frame
         _interior_pass(srf, held, "free", "hex 50x97 held-scale free relaxation (as hexframe run)")
         _whole(srf, held, "hex 50x97 from its held-scale free relaxation (as hexframe run)")
+        _sliding(srf, hf.tessellate(srf, cells=(70, 70)))
         big = hf.tessellate(srf, cells=(158, 316))
         _case(srf, big, 10, "hex 158x316 (a real run, capped)", None)
         _kernels(srf, big)

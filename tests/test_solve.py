@@ -658,6 +658,35 @@ def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypa
     assert fits["interior_point_pass"] is None and fits["converged"] and len(fits["targets"]) == 1
 
 
+def test_start_angles_narrow_a_large_sliding_frames_relaxation():
+    """The envelope to relax in before rationalize: SLIDE_START_ROOM inside the asked one for a sliding frame
+    large enough to start with the interior-point pass; the asked one otherwise."""
+    room, big = hf.solve.SLIDE_START_ROOM, hf.solve._LIFTED_FIRST_FROM
+    assert hf.solve.start_angles(big, "slide", (60, 165)) == (60 + room, 165 - room)
+    assert hf.solve.start_angles(big - 1, "slide", (60, 165)) == (60.0, 165.0)
+    assert hf.solve.start_angles(big, "free", (60, 165)) == (60.0, 165.0)
+    assert hf.solve.start_angles(big, "fixed", (60, 165)) == (60.0, 165.0)
+    assert hf.solve.start_angles(big, "slide", (60, 63)) == (60.0, 63.0)  # too narrow to narrow
+
+
+def test_a_large_sliding_frame_relaxed_inside_the_envelope_starts_with_the_interior_point_pass(thesis,
+                                                                                              monkeypatch):
+    """Hex 16 x 16 (561 nodes; _LIFTED_FIRST_FROM lowered to it), slide, K = 3. Relaxed SLIDE_START_ROOM inside the
+    envelope (start_angles), it starts with the interior-point pass, which meets every band on the surface in one
+    pass; relaxed at the envelope's own bounds, it starts with the LM pass as before."""
+    f = hf.tessellate(thesis, cells=(16, 16))
+    monkeypatch.setattr(hf.solve, "_LIFTED_FIRST_FROM", f.n_nodes)
+    inner = hf.relax(f, thesis, "equalize", "slide", angles=hf.solve.start_angles(f.n_nodes, "slide", (60, 165)))
+    assert inner.report["after"]["angle_min"] > 60.5 and inner.report["after"]["angle_max"] < 164.5
+    rat = hf.rationalize(inner.frame, thesis, lengths=3, boundary="slide")
+    rep = rat.report
+    assert rep["interior_point_pass"] == 1 and rep["best_pass"] == 1 and rep["passes"] == 1 and rat.converged
+    assert rep["max_length_error"] <= 0.1 and rep["quality"]["ok"] and rep["deviation_max"] < 1e-6
+    assert len(rat.targets) == 3 and np.all(np.diff(rat.targets) > 0)
+    at_bounds = hf.relax(f, thesis, "equalize", "slide").frame
+    assert hf.rationalize(at_bounds, thesis, lengths=3, boundary="slide").report["interior_point_pass"] is None
+
+
 def test_an_interior_point_pass_off_the_surface_runs_again_with_the_wider_scale(thesis, monkeypatch):
     """Hex 15 x 30 relaxed free at its drawn mean length, K = 3, the interior-point pass first (_LIFTED_FIRST_FROM
     lowered to its 961 nodes): held within SCALE_SHARE its tightened result is about 4 mm off the surface, more

@@ -487,10 +487,14 @@ def _relax(frame: Frame, surface: NurbsSurface, s: Settings, callback) -> tuple[
     if s.relax == "none":
         return frame, {"method": "none"}
     from .relax import relax
+    from .solve import start_angles
 
     boundary = "fixed" if s.relax == "thesis" else s.boundary  # the seed's D_R() rule keeps the boundary fixed
     target = float(metrics.strut_lengths(frame).mean()) if _holds_scale(s) else None
-    res = relax(frame, surface, method=s.relax, boundary=boundary, angles=s.angles, tol=s.tol, callback=callback,
+    # a large sliding frame relaxes a little inside the envelope, so that rationalize can start there with its
+    # interior-point pass (solve.start_angles)
+    angles = start_angles(frame.n_nodes, boundary, s.angles) if s.method == "solve" else s.angles
+    res = relax(frame, surface, method=s.relax, boundary=boundary, angles=angles, tol=s.tol, callback=callback,
                 target_length=target)
     return res.frame, dict(res.report)
 

@@ -63,7 +63,7 @@ from .solve_terms import (
 )
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts",
-           "immovable_reason"]
+           "immovable_reason", "start_angles", "SLIDE_START_ROOM"]
 
 log = logging.getLogger("hexframe")
 
@@ -228,6 +228,12 @@ _LIFTED_ITER = 400  # interior-point iterations at most per round of the interio
 # 57 s. Below, the LM pass often meets it on the surface (thesis hex 15 x 30, 25 x 50, K = 3) where the
 # interior-point pass ends 2.5-4.2 mm off (docs/rationalize.md, session 15)
 _LIFTED_FIRST_FROM = 3_000
+# degrees: a sliding frame of _LIFTED_FIRST_FROM nodes or more starts with the interior-point pass when its node
+# angles all lie at least half this inside the envelope, and ``start_angles`` narrows a relaxation's envelope by
+# it for such a frame. From a relaxation at the envelope's own bounds the pass crawls (thesis hex 70 x 70, K = 3:
+# 422 iterations, 253 s, 2.14 mm off), from one held 1 degree inside it meets the bands on the surface in 32
+# (12.9 s; the LM pass from the usual relaxation: 305 iterations, 81.2 s); docs/rationalize.md, session 17
+SLIDE_START_ROOM = 1.0
 # a free interior-point pass whose best result (tightened) leaves a node more than this many tolerances off the
 # surface is run once more from its start with the scale held within WIDE_SCALE_SHARE (solve_lifted)
 _WIDEN_ABOVE = 10.0
@@ -460,6 +466,25 @@ def _inside(frame: Frame, surface, angles: tuple[float, float]) -> bool:
     """Whether ``frame`` passes the envelope with every node angle strictly inside ``angles``."""
     q = metrics.quality(frame, surface, angles)
     return bool(q["ok"] and angles[0] < q["angle_min"] and q["angle_max"] < angles[1])
+
+
+def _starts_lifted(frame: Frame, surface, boundary: str, angles: tuple[float, float]) -> bool:
+    """Whether a large frame's first pass may be the interior-point one: a free frame strictly inside the
+    envelope, a sliding one with every node angle at least half of ``SLIDE_START_ROOM`` inside it."""
+    if boundary == "free":
+        return _inside(frame, surface, angles)
+    room = 0.5 * SLIDE_START_ROOM
+    return boundary == "slide" and _inside(frame, surface, (angles[0] + room, angles[1] - room))
+
+
+def start_angles(n_nodes: int, boundary: str, angles: tuple[float, float]) -> tuple[float, float]:
+    """The node-angle envelope (degrees) to relax a frame of ``n_nodes`` in before :func:`rationalize` with
+    ``boundary`` and ``angles``: narrowed by ``SLIDE_START_ROOM`` for a sliding frame large enough to start
+    with the interior-point pass, so that it can; ``angles`` otherwise (also when narrowing would leave less
+    than the 2 degrees a relaxation needs)."""
+    if boundary == "slide" and n_nodes >= _LIFTED_FIRST_FROM and angles[1] - angles[0] >= 2 + 2 * SLIDE_START_ROOM:
+        return float(angles[0]) + SLIDE_START_ROOM, float(angles[1]) - SLIDE_START_ROOM
+    return float(angles[0]), float(angles[1])
 
 
 def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray, tol: float,
@@ -817,7 +842,7 @@ def rationalize(
         # the pass chosen to be the interior-point one (solve_lifted); the start of each that ran, by pass; the
         # record of its run with the wider scale (None: none)
         lifted_at, lifted_starts, widened = None, {}, None
-        if boundary == "free" and frame.n_nodes >= _LIFTED_FIRST_FROM and _inside(origin, surface, angles):
+        if frame.n_nodes >= _LIFTED_FIRST_FROM and _starts_lifted(origin, surface, boundary, angles):
             # unless the start already fits its targets (a one-length relaxation: the LM pass only polishes it,
             # 0.2 s against 1.4 s on dome hex 40 x 40)
             misfit = metrics.strut_lengths(origin) - clus_origin.targets[clus_origin.assignment]
