@@ -236,6 +236,44 @@ def test_positions_on_the_surface(thesis):
     assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * np.abs(fun(z)[1].toarray()).max()
 
 
+def test_assemble_with_a_kept_layout_gives_the_same_matrix(thesis):
+    """A layout kept between calls with the same rows and columns gives the same CSR, bit for bit, and re-uses
+    its order; other rows or columns, or another column map, are assembled afresh; duplicate entries (summed)
+    are never cached."""
+    f = hf.tessellate(thesis, cells=(3, 3))
+    n = f.n_nodes
+    rng = np.random.default_rng(6)
+    uvh = np.column_stack([0.5 + 0.9 * (f.uv - 0.5), rng.normal(0, 2, n)])
+    x, dx = st.positions(thesis, uvh)
+    terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 2)
+    assign = rng.integers(0, 2, f.n_struts)
+    colmap = np.arange(3 * n + 2)
+    colmap[[0, 1, 5]] = -1  # three held variables
+    colmap[colmap >= 0] = np.arange(3 * n - 1)
+    layout: dict = {}
+
+    def blocks(t):
+        return [st.length(terms, x, dx, t, assign), st.closeness(terms, uvh), st.angle_values(terms, x, dx)]
+
+    def same(a, b):
+        return np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices) and \
+            np.array_equal(a.data, b.data)
+
+    for t in (np.array([50.0, 60.0]), np.array([51.0, 61.0])):
+        r0, plain = st.assemble(blocks(t), 3 * n - 1, colmap)
+        r1, kept = st.assemble(blocks(t), 3 * n - 1, colmap, layout)
+        assert "order" in layout and np.array_equal(r0, r1) and same(plain, kept)
+    order = layout["order"]
+    st.assemble(blocks(np.array([52.0, 62.0])), 3 * n - 1, colmap, layout)
+    assert layout["order"] is order  # re-used
+    other = colmap.copy()
+    _, fresh = st.assemble(blocks(np.array([52.0, 62.0])), 3 * n - 1, other, layout)
+    assert same(fresh, st.assemble(blocks(np.array([52.0, 62.0])), 3 * n - 1, other)[1])
+    dup: dict = {}
+    twice = [(np.zeros(1), np.zeros(2, dtype=np.int64), np.full(2, 2), np.ones(2))]  # entry (0, 2) twice
+    assert st.assemble(twice, 3 * n + 2, None, dup)[1][0, 2] == 2.0 and dup == {}
+
+
 # --- tiny frames with known answers ------------------------------------------------------------------------
 
 def test_single_hexagon_pulled_to_one_length():

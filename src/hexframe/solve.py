@@ -546,6 +546,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     c_hi = np.concatenate([np.full(m, band), np.full(a, np.radians(angles[1])), turn_hi, mean_hi])
 
     last = {}
+    layouts: tuple[dict, dict, dict] = ({}, {}, {})  # the CSR orders of J, A and G (their patterns are fixed)
 
     def at(zr):  # node variables, targets and positions at zr (the curvature model re-uses fun's)
         if "zr" not in last or not np.array_equal(last["zr"], zr):
@@ -555,11 +556,11 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
 
     def fun(zr):
         uvh_, tg_, (x, dx) = at(zr)
-        r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap)
+        r, jac = assemble([closeness(terms, uvh_)], prob.free_idx.size, prob.colmap, layouts[0])
         blocks = [length(terms, x, dx, tg_, assignment), angle_values(terms, x, dx)]
         blocks += [corner_turns(terms, x, dx)] if convex is not None else []
         blocks += [target_mean(n, assignment, tg_)] if mean_bounds is not None else []  # last in c
-        c, con = assemble(blocks, prob.free_idx.size, prob.colmap)
+        c, con = assemble(blocks, prob.free_idx.size, prob.colmap, layouts[1])
         return r, jac, c, con
 
     def values(zr):  # the same values without Jacobians
@@ -574,7 +575,7 @@ def _tighten(frame: Frame, surface, targets: np.ndarray, assignment: np.ndarray,
     def curvature(zr, y):  # G with G^T G = |y_s| d2L_s, positive semidefinite (solve_terms.length_curvature)
         _, _, (x, dx) = at(zr)
         rows, cols, vals = length_curvature(terms, x, dx, np.abs(y[:m]))
-        return assemble([(np.zeros(2 * m), rows, cols, vals)], prob.free_idx.size, prob.colmap)[1]
+        return assemble([(np.zeros(2 * m), rows, cols, vals)], prob.free_idx.size, prob.colmap, layouts[2])[1]
 
     zr = z[prob.free_idx]
     c = values(zr)[1]

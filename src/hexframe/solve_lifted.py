@@ -165,6 +165,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
                            np.full(theta0.size, hi_a), turn_hi])
     offset = 1 if scaled else 0  # where the strut constraints begin in c
     cache: dict = {}
+    layouts: tuple[dict, dict, dict] = ({}, {}, {})  # the CSR orders of J, A and G (their patterns are fixed)
 
     def state(zr):  # node variables, targets, tau and the positions with derivatives (re-used by curvature)
         if "zr" not in cache or not np.array_equal(cache["zr"], zr):
@@ -175,14 +176,15 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     def fun(zr):
         uvh, tg, tau, (x, dx) = state(zr)
         r, jac = assemble([closeness(terms, uvh), (np.array([weight * tau]), np.zeros(1, dtype=np.int64),
-                                                    np.array([tcol]), np.array([weight]))], nf + 1, colmap)
+                                                    np.array([tcol]), np.array([weight]))], nf + 1, colmap,
+                          layouts[0])
         e, rows, cols, vals = length(terms, x, dx, tg, assignment)
         rows2, cols2 = np.concatenate([rows, a_idx]), np.concatenate([cols, np.full(m, tcol)])
         blocks = [target_mean(n, assignment, tg)] if scaled else []
         blocks += [(e + tau, rows2, cols2, np.concatenate([vals, one])),
                    (e - tau, rows2, cols2, np.concatenate([vals, -one])),
                    angle_values(terms, x, dx), corner_turns(terms, x, dx)]
-        c, con = assemble(blocks, nf + 1, colmap)
+        c, con = assemble(blocks, nf + 1, colmap, layouts[1])
         return r, jac, c, con
 
     def values(zr):  # the same values without Jacobians
@@ -198,7 +200,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
         _, _, _, (x, dx) = state(zr)
         w_len = np.abs(y[offset:offset + m]) + np.abs(y[offset + m:offset + 2 * m])
         rows, cols, vals = length_curvature(terms, x, dx, w_len)
-        return assemble([(np.zeros(2 * m), rows, cols, vals)], nf + 1, colmap)[1]
+        return assemble([(np.zeros(2 * m), rows, cols, vals)], nf + 1, colmap, layouts[2])[1]
 
     return LiftedProblem(fun, values, curvature, np.append(z0[prob.free_idx], tau0), c_lo, c_hi,
                          np.append(prob.lower, -np.inf), np.append(prob.upper, np.inf), band,

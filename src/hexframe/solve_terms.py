@@ -230,13 +230,20 @@ def turn(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     return r, np.repeat(act, 9), cols.ravel(), vals.ravel()
 
 
-def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarray | None = None
-             ) -> tuple[np.ndarray, sp.csr_matrix]:
+def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarray | None = None,
+             layout: dict | None = None) -> tuple[np.ndarray, sp.csr_matrix]:
     """Stack blocks ``(r, rows, cols, vals)`` into ``r`` and a CSR Jacobian.
 
     ``colmap`` (ncols_full,) int64 maps full columns to the free variables' columns (-1: held, dropped);
-    ``ncols`` is the number of columns after mapping.
+    ``ncols`` is the number of columns after mapping. ``layout``: a dict the caller keeps between calls whose
+    blocks keep their rows and columns (an interior point's): the CSR order of the entries is found on the first
+    call and re-used while every block's rows and columns match it (checked), so later calls only gather the
+    values (the same matrix; at 1e5 nodes 0.17 s a call otherwise, most of it in the sorting).
     """
+    if layout is not None and _same_layout(layout, blocks, ncols, colmap):
+        vals = np.concatenate([b[3] for b in blocks])[layout["order"]]
+        jac = sp.csr_matrix((vals, layout["indices"], layout["indptr"]), shape=layout["shape"])
+        return np.concatenate([b[0] for b in blocks]), jac
     rs, rr, cc, vv = [], [], [], []
     off = 0
     for r, rows, cols, vals in blocks:
@@ -246,9 +253,26 @@ def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarra
         vv.append(vals)
         off += r.size
     rows, cols, vals = np.concatenate(rr), np.concatenate(cc), np.concatenate(vv)
+    kept = np.arange(rows.size)
     if colmap is not None:
         cols = colmap[cols]
         keep = cols >= 0
-        rows, cols, vals = rows[keep], cols[keep], vals[keep]
+        rows, cols, vals, kept = rows[keep], cols[keep], vals[keep], kept[keep]
     jac = sp.csr_matrix((vals, (rows, cols)), shape=(off, ncols))
+    if layout is not None:
+        order = np.lexsort((cols, rows))  # row by row, columns ascending: scipy's canonical CSR order
+        if jac.nnz == rows.size:  # no duplicate entries, so the CSR values are the triplets in that order
+            layout.clear()
+            layout.update(order=kept[order], indices=jac.indices.copy(), indptr=jac.indptr.copy(),
+                          shape=jac.shape, ncols=ncols, colmap=colmap,
+                          patterns=[(b[0].size, b[1].copy(), b[2].copy()) for b in blocks])
     return np.concatenate(rs), jac
+
+
+def _same_layout(layout: dict, blocks, ncols: int, colmap) -> bool:
+    """Whether ``blocks`` have the rows and columns (and the mapping) ``layout`` was found for."""
+    if "patterns" not in layout or layout["ncols"] != ncols or layout["colmap"] is not colmap \
+            or len(layout["patterns"]) != len(blocks):
+        return False
+    return all(size == b[0].size and np.array_equal(rows, b[1]) and np.array_equal(cols, b[2])
+               for (size, rows, cols), b in zip(layout["patterns"], blocks, strict=True))
