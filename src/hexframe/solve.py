@@ -14,8 +14,9 @@
     folds a cell restarts the passes from the input with corner-turn hinges holding every cell convex. The
     first pass that misses from a start inside the envelope is followed by an interior-point pass from that
     start, every strut's band, node angle and cell corner a constraint (:mod:`hexframe.solve_lifted`); on a
-    free frame of 3,000 nodes or more that starts inside the envelope, its lengths not yet within the
-    tolerance of their targets, it is the first pass.
+    free frame of 3,000 nodes or more that starts inside the envelope (a sliding one: half a degree inside it,
+    see :func:`start_angles`), its lengths not yet within the tolerance of their targets, it is the first
+    pass.
 ``thesis``
     The seed's particle-spring release (Appendix III), see :mod:`hexframe.release`.
 """
@@ -745,7 +746,9 @@ def rationalize(
         of the two is kept (``report["wider_scale"]``: that pass, its result and whether it was adopted; None
         if it did not run). With a free boundary, a start strictly inside the envelope whose lengths
         do not fit their targets yet and 3,000 nodes or more, the interior-point pass is the first (there the
-        first LM pass missed on 5 of the 6 frames measured, docs/rationalize.md).
+        first LM pass missed on 5 of the 6 frames measured, docs/rationalize.md); so it is with a sliding
+        boundary from a start with every node angle half of ``SLIDE_START_ROOM`` inside the envelope (a
+        relaxation in :func:`start_angles`: hex 70 x 70, 12.9 s against 81.2 s for the LM pass).
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
         ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
         the surface, which one target fits — unless its lengths already fit K targets (one for ``cover`` or a
