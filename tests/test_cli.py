@@ -46,6 +46,7 @@ def test_run_writes_every_output_and_reports(tmp_path, capsys):
     assert "Traceback" not in stderr and "\r" not in stderr  # no progress bars when stderr is not a terminal
     assert stderr == ("" if s["ok"] else f"hexframe: warning: {'; '.join(s['flags'])}\n")
     assert s["settings"]["layout"] == "thesis" and s["settings"]["num"] == 12
+    assert s["initial"]["cell_flattening"] is None and s["notes"] == []  # the seed's grid is not a hex lattice
     assert s["settings"]["relax"] == "equalize" and s["settings"]["boundary"] == "slide"
     # K = 3 asked; the num = 12 slide relaxation already gives one length (std 8e-7 mm), which needs one target
     assert len(s["rationalized"]["lengths"]) == 1 and s["rationalized"]["merged_targets"] == 0
@@ -58,6 +59,25 @@ def test_run_writes_every_output_and_reports(tmp_path, capsys):
 def test_json_summary_on_stdout(tmp_path, capsys):
     rc, stdout, _ = _run(capsys, "run", *SMALL, "--out", str(tmp_path / "a"), "--json", "--quiet")
     assert json.loads(stdout) == _summary(tmp_path / "a") and rc in (0, 1)
+
+
+def test_cells_far_from_regular_hexagons_get_a_note(tmp_path, capsys):
+    """--cells 8 4 on the thesis surface draws cells stretched about 2x: the run still succeeds, and the summary,
+    the closing table and stderr name the counts that draw near-regular cells; those draw none."""
+    rc, stdout, stderr = _run(capsys, "run", "--layout", "hex", "--cells", "8", "4", "--out", str(tmp_path / "a"))
+    s = _summary(tmp_path / "a")
+    assert rc == 0 and s["ok"] and s["flags"] == []
+    assert s["initial"]["cell_flattening"] == pytest.approx(1.95, abs=0.01)
+    (note,) = s["notes"]
+    assert note.startswith("the 8 x 4 cells are stretched 1.95x") and "--cells 5 5 draws near-regular" in note
+    assert f"hexframe: note: {note}" in stderr and "note" in stdout and "warning" not in stderr
+    assert "stretched 1.95x" in (tmp_path / "a" / "report.html").read_text()
+    rc, _, stderr = _run(capsys, "run", "--layout", "hex", "--cells", "5", "5", "--out", str(tmp_path / "b"))
+    s = _summary(tmp_path / "b")
+    assert rc == 0 and s["notes"] == [] and "note" not in stderr
+    assert 1 / 1.25 < s["initial"]["cell_flattening"] < 1.25
+    rc, _, stderr = _run(capsys, "run", "--layout", "hex", "--cells", "8", "4", "--out", str(tmp_path / "c"), "--quiet")
+    assert rc == 0 and stderr == "" and _summary(tmp_path / "c")["notes"] == [note]
 
 
 def test_version_help_and_unknown_command(capsys):

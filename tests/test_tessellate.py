@@ -8,6 +8,7 @@ import hexframe as hf
 from hexframe import metrics
 from hexframe.errors import SettingsError
 from hexframe.surface import examples
+from hexframe.tessellate import cell_flattening
 
 
 # ---------------------------------------------------------------------- oracles
@@ -193,6 +194,27 @@ def test_hex_cell_counts(nu, nv):
     assert frame.n_cells == nu * ((nv + 1) // 2) + (nu - 1) * (nv // 2)
     faces = planar_faces(frame.uv, frame.struts.tolist())
     assert all(len(f) == 6 for f in faces)  # every bounded face is a cell
+
+
+@pytest.mark.parametrize("stretch", [1.0, 0.5, 2.0])
+@pytest.mark.parametrize("orientation", ["v", "u"])
+def test_cell_flattening_on_a_plane(stretch, orientation):
+    """A plane sized to the lattice's extents gives regular hexagons (1); stretching the plane along the straight
+    struts by a factor stretches the cells by it."""
+    nu, nv = 4, 6
+    across, along = np.sqrt(3.0) * nu, 1.5 * nv + 0.5  # lattice extents in strut lengths (module docstring)
+    size = (across * 100.0, along * 100.0 * stretch)
+    cells = (nu, nv)
+    if orientation == "u":
+        size, cells = size[::-1], cells[::-1]
+    frame = hf.tessellate(examples.plane(size), cells=cells, orientation=orientation)
+    assert cell_flattening(frame) == pytest.approx(stretch, rel=1e-9)
+    moved = frame.with_nodes(frame.nodes, frame.uv + np.array([1e-9, 1e-9]) * np.arange(frame.n_nodes)[:, None])
+    assert np.isnan(cell_flattening(moved))  # no strut keeps its u any more: not a frame as drawn
+
+
+def test_cell_flattening_of_other_layouts_is_nan():
+    assert np.isnan(cell_flattening(hf.tessellate(SURFACES["hypar"], layout="thesis", num=8)))
 
 
 @pytest.mark.parametrize("name", list(SURFACES))

@@ -32,7 +32,7 @@ from .errors import SettingsError, SurfaceError
 from .frame import Frame
 from .surface.io import load_surface, surface_from_dict, surface_to_dict
 from .surface.nurbs import NurbsSurface
-from .tessellate import tessellate
+from .tessellate import cell_flattening, tessellate
 
 __all__ = [
     "Settings",
@@ -47,6 +47,8 @@ __all__ = [
     "UNIT_SCALE",
     "MAX_RUN_NODES",
     "MERGE_TARGETS_MM",
+    "FLATTENED_CELLS",
+    "cell_shape_note",
     "RELAX_METHODS",
     "BOUNDARY_MODES",
     "CLUSTER_METHODS",
@@ -64,6 +66,8 @@ SOLVE_METHODS = ("solve", "thesis")
 LAYOUTS = ("hex", "thesis")
 DEFAULT_HEX_CELLS = 400  # without a density, the hex layout aims at about this many regular hexagons
 DEFAULT_NUM = 50
+FLATTENED_CELLS = (1.25, 0.02)  # a hex frame's cells flattened or stretched beyond 1.25x against regular
+# hexagons, with relaxed strut lengths spread by more than 2 % of their mean (std), get a note in the summary
 
 Progress = Callable[[str, str, Any], None]
 
@@ -708,6 +712,35 @@ def _length_block(frame: Frame, tol: float) -> dict[str, Any]:
             "cell_area": metrics.cell_area(frame)}
 
 
+def cell_shape_note(initial: Frame, relaxed: Frame, surface: NurbsSurface, relaxed_by: str) -> str | None:
+    """A note for a hex frame whose cells are drawn far from regular hexagons (:data:`FLATTENED_CELLS`), naming
+    the cell counts that draw near-regular ones with about the same mean strut; None otherwise. Such cells need
+    node angles far from 120 degrees for equal struts, so the envelope leaves the relaxation a wider spread (thesis
+    surface, slide: --cells 10 20, 1.73x flattened, std 13.7 mm; the 13 x 14 this names, 1.9 mm)."""
+    factor, spread = FLATTENED_CELLS
+    flattening = cell_flattening(initial)
+    if not (flattening < 1.0 / factor or flattening > factor):  # NaN (not a hex frame) included
+        return None
+    lengths = metrics.strut_lengths(relaxed)
+    mean, std = float(lengths.mean()), float(lengths.std())
+    if std <= spread * mean:
+        return None
+    drawn = float(metrics.strut_lengths(initial).mean())
+    params = initial.params
+    regular = tessellate(surface, layout="hex", strut_length=drawn, orientation=params.get("orientation", "v"),
+                         region=params.get("region"))
+    cells, counts = list(params.get("cells", [])), list(regular.params["cells"])
+    if counts == cells:
+        return None
+    shape = "flattened" if flattening < 1.0 else "stretched"
+    stage = "relaxed" if relaxed_by != "none" else "drawn"
+    return (f"the {cells[0]} x {cells[1]} cells are {shape} {max(flattening, 1.0 / flattening):.2f}x along their "
+            f"straight struts against regular hexagons, and the {stage} strut lengths spread by {std:.3g} mm (std, "
+            f"{100.0 * std / mean:.0f} % of the mean); --cells {counts[0]} {counts[1]} draws near-regular cells "
+            f"with about the same mean strut ({float(metrics.strut_lengths(regular).mean()):.1f} mm against "
+            f"{drawn:.1f} mm)")
+
+
 def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ``summary.json`` document (keys documented in docs/summary.md); ``check`` from :func:`assess`."""
     from . import __version__
@@ -750,7 +783,9 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
                     "reason": str(r.relax_report.get("reason", "not relaxed" if s.relax == "none" else ""))})
     init_q = metrics.quality(r.initial, r.surface, s.angles)
     initial = _length_block(r.initial, s.tol)
-    initial.update({"node_angle_min": init_q["angle_min"], "node_angle_max": init_q["angle_max"]})
+    initial.update({"node_angle_min": init_q["angle_min"], "node_angle_max": init_q["angle_max"],
+                    "cell_flattening": cell_flattening(r.initial)})
+    note = cell_shape_note(r.initial, r.relaxed, r.surface, s.relax)
     flags = []
     if check["out_of_tolerance"]:
         flags.append(f"{check['out_of_tolerance']} of {r.final.n_struts} struts miss the {s.tol:g} mm tolerance "
@@ -769,6 +804,7 @@ def build_summary(result: RunResult, check: dict[str, Any] | None = None) -> dic
         "hexframe": __version__,
         "ok": check["ok"],
         "flags": flags,
+        "notes": [note] if note else [],
         "surface": {"name": r.surface.name, "units": "mm", **_jsonable(r.source)},
         "nodes": r.final.n_nodes,
         "struts": r.final.n_struts,

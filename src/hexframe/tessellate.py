@@ -25,7 +25,7 @@ from .errors import SettingsError
 from .frame import Frame
 from .surface.nurbs import NurbsSurface
 
-__all__ = ["tessellate", "MAX_NODES"]
+__all__ = ["tessellate", "cell_flattening", "MAX_NODES"]
 
 MAX_NODES = 20_000_000  # a frame this large needs several GB; beyond it we refuse rather than swap
 
@@ -123,6 +123,26 @@ def _counts_for_length(surface, region, strut_length: float, orientation: str) -
     nx = max(1, int(round(lu / (np.sqrt(3.0) * strut_length))))
     ny = max(1, int(round((lv / strut_length - 0.5) / 1.5)))
     return nx, ny
+
+
+def cell_flattening(frame: Frame) -> float:
+    """How far a hex frame's cells, as tessellated, are from regular hexagons: the lattice's 3D scale along the
+    straight struts over its scale across them (1 for regular hexagons; below 1 the cells are flattened, above 1
+    stretched). From the median straight strut s and the median zig-zag strut z, which spans sqrt(3)/2 lattice
+    units across and 1/2 along: ``z^2 = 3/4 x^2 + 1/4 s^2`` gives the scale across, x. The straight struts are
+    those whose two nodes share their u (their v with ``orientation="u"``), which holds for a frame as
+    :func:`tessellate` draws it, not after a relaxation has moved its nodes. NaN for a frame of another layout."""
+    if frame.layout != "hex" or frame.n_struts == 0:
+        return float("nan")
+    along = 0 if frame.params.get("orientation", "v") == "v" else 1  # the parameter the straight struts keep
+    a, b = frame.struts[:, 0], frame.struts[:, 1]
+    straight = frame.uv[a, along] == frame.uv[b, along]
+    if not straight.any() or straight.all():
+        return float("nan")
+    lengths = np.linalg.norm(frame.nodes[b] - frame.nodes[a], axis=1)
+    s, z = float(np.median(lengths[straight])), float(np.median(lengths[~straight]))
+    across_sq = (z * z - 0.25 * s * s) / 0.75
+    return s / np.sqrt(across_sq) if across_sq > 0 else float("inf")
 
 
 def _hex_frame(surface, region, nx: int, ny: int, orientation: str) -> Frame:

@@ -162,6 +162,7 @@ def closing_table(summary: dict, folder) -> str:
         ("node types", str(summary["node_types"])),
         ("time", f"{summary['timings_s'].get('total', 0.0):.1f} s"),
         ("status", "OK: within tolerance and envelope" if summary["ok"] else "MISSED: " + "; ".join(summary["flags"])),
+        *(("note", text) for text in summary.get("notes", [])),
         ("outputs", str(folder)),
     ]
     w = max(len(k) for k, _ in rows)
@@ -186,4 +187,7 @@ def write_and_print(make_result: Callable[[], Any], out: Path, args: argparse.Na
         print(closing_table(result.summary, folder.resolve()))
     if not result.ok:
         print(f"hexframe: warning: {'; '.join(result.summary['flags'])}", file=sys.stderr)
+    if not args.quiet:
+        for text in result.summary.get("notes", []):
+            print(f"hexframe: note: {text}", file=sys.stderr)
     return 0 if result.ok else 1

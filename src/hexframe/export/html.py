@@ -24,6 +24,7 @@ h2{font-size:19px;margin:34px 0 10px;border-bottom:1px solid #dde2ea;padding-bot
 .status{padding:12px 16px;border-radius:6px;margin:16px 0;font-weight:600}
 .ok{background:#e6f4ea;color:#1e5e32;border:1px solid #b7dfc3}
 .miss{background:#fdecea;color:#8a1c12;border:1px solid #f4c2bc}
+.note{background:#fff8e1;color:#6b4e00;border:1px solid #f2dc9b}
 .status ul{margin:6px 0 0 18px;padding:0;font-weight:400}
 .cards{display:grid;grid-template-columns:repeat(auto-fill,minmax(180px,1fr));gap:10px}
 .card{border:1px solid #dde2ea;border-radius:6px;padding:10px 12px}.card b{display:block;font-size:21px}
@@ -117,6 +118,8 @@ def render_html(result: RunResult, t: Tables, plan_svg: str) -> str:
     else:
         items = "".join(f"<li>{_e(f)}</li>" for f in sm["flags"])
         status = f'<div class="status miss">Not within tolerance &mdash; do not fabricate as is.<ul>{items}</ul></div>'
+    if sm.get("notes"):
+        status += f'<div class="status note">Note:<ul>{"".join(f"<li>{_e(n)}</li>" for n in sm["notes"])}</ul></div>'
     cards = [
         (f"{len(result.targets)}", "strut lengths (was " + f"{ini['variations']:,} variations)"),
         (f"{sm['struts']:,}", f"struts, {sm['nodes']:,} nodes, {sm['cells']:,} cells"),
