@@ -183,6 +183,28 @@ def test_gram_matrix_matches_the_sparse_products():
     assert not gram.matches(GramMatrix.canonical([j, wider]))
 
 
+def test_gram_matrix_in_parts_sums_the_same(monkeypatch):
+    """Above GRAM_SPLIT_FROM pairs the sum runs in GRAM_PARTS parts of GRAM_BLOCK-pair blocks on threads: the
+    same matrix to round-off, and the same bits on every call (the parts are fixed)."""
+    from hexframe import optim
+
+    j = sp.random(400, 300, 0.05, random_state=7, format="csr")
+    a = sp.random(500, 300, 0.04, random_state=8, format="csr")
+    w = np.random.default_rng(9).uniform(0.0, 2.0, 500)
+    blocks = optim.GramMatrix.canonical([j, a])
+    whole = optim.GramMatrix([j, a]).values(blocks, [None, w])
+    monkeypatch.setattr(optim, "GRAM_SPLIT_FROM", 1)
+    for parts, block in ((2, 97), (3, 1000), (2, 2**22), (5, 10)):
+        monkeypatch.setattr(optim, "GRAM_PARTS", parts)
+        monkeypatch.setattr(optim, "GRAM_BLOCK", block)
+        gram = optim.GramMatrix([j, a])
+        split = gram.values(blocks, [None, w])
+        np.testing.assert_allclose(split, whole, rtol=1e-13, atol=1e-13)
+        np.testing.assert_array_equal(gram.values(blocks, [None, w]), split)
+    want = (j.T @ j + a.T @ sp.diags(w) @ a).toarray()
+    np.testing.assert_allclose(gram.matrix(split).toarray(), np.triu(want), atol=1e-12)
+
+
 def _grid_with_hub(k: int) -> sp.csc_matrix:
     """A k x k grid Laplacian plus one variable coupled to every other (a shared length), SPD."""
     lap1 = sp.diags([-np.ones(k - 1), 2.0 * np.ones(k), -np.ones(k - 1)], [-1, 0, 1])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import cvxopt
@@ -43,6 +44,12 @@ PARDISO_FRESH_FROM = 100_000
 # relaxation's interior-point matrix: numeric factorisation 0.125 -> 0.09 s at 19,461 unknowns (the dissection
 # 0.16 s, once), 4.2 -> 2.5 s at 198,469 (2.3 s once), no gain at 1,893
 METIS_FROM = 10_000
+# GramMatrix.values from this many pairs on: the pairs are summed in GRAM_PARTS fixed parts on as many threads
+# (numpy's gathers and bincount release the GIL), GRAM_BLOCK pairs per gather. The parts are fixed, not the core
+# count, so the sums are the same bits on every machine; below the threshold one sum in pair order, as before
+GRAM_SPLIT_FROM = 2**22
+GRAM_PARTS = 2
+GRAM_BLOCK = 2**22
 
 log = logging.getLogger("hexframe")
 
@@ -259,11 +266,13 @@ def factorize(a: sp.spmatrix, solver: str = "auto"):
 class GramMatrix:
     """The upper triangle of ``sum_b M_b^T diag(w_b) M_b`` (CSC, every diagonal entry stored) for sparse blocks
     M_b (k_b, n) whose patterns stay fixed, assembled with no sparse product: the pairs of entries that share a
-    row, and where their product lands, are found once; each assembly is one product per pair and a bincount.
-    The interior point's matrix (J^T J + A^T Sigma A) on the thesis case (1.5e5 pairs): 2.8-3.2 ms against
-    4.9-5.7 ms with scipy's products, triangle extraction and diagonal shift; at 1e5 nodes (1.5e7 pairs) on par
-    (0.27-0.38 s), built in 2 s. Memory: three index arrays of the pair count (int32 above 2**22 pairs: 180 MB
-    at 1e5 nodes, 350 MB with the pattern and the build's temporaries)."""
+    row, and where their product lands, are found once; each assembly is one product per pair (rows of equal
+    length gathered whole, the pairs taken along them) and a bincount, in GRAM_PARTS parts on threads from
+    GRAM_SPLIT_FROM pairs on. The interior point's matrix (J^T J + A^T Sigma A) on the thesis case (1.5e5 pairs):
+    2.8-3.2 ms against 4.9-5.7 ms with scipy's products, triangle extraction and diagonal shift. The
+    rationalisation's interior-point pass at 1e5 nodes (hex 223 x 223, slide): 0.39 s a call against 1.36 s
+    in one pair-order sum over gathered pair indices (cProfile of the whole run, 30 calls: 11.7 s against
+    40.7 s). Memory: one index array of the pair count (int32 above 2**22 pairs) and the pattern."""
 
     def __init__(self, blocks: list[sp.spmatrix]):
         blocks = self.canonical(blocks)
@@ -277,27 +286,42 @@ class GramMatrix:
         self.cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr))
         self._keys = self.cols * n + self.rows  # ascending: CSC order with sorted rows
         self.diagonal_positions = np.searchsorted(self._keys, np.arange(n, dtype=np.int64) * (n + 1))
-        # the pairs, one run of equally long rows at a time (bounded temporaries)
+        # the pairs: per run of equally long rows, the rows' first entries and the pairs (i <= j) within a row;
+        # where each product lands, in the order values() makes them (row by row, pairs in triu order)
         sizes = [b.nnz for b in blocks]
         pairs = sum(int(np.sum(np.diff(b.indptr) * (np.diff(b.indptr) + 1) // 2)) for b in blocks)
-        index = np.intp if pairs <= 2**22 else np.int32  # intp gathers 1.5x faster; int32 halves the memory
+        index = np.intp if pairs <= 2**22 else np.int32  # intp scatters faster; int32 halves the memory
         cols = np.concatenate([b.indices for b in blocks]).astype(np.int64)
-        self._e1, self._e2, self._target = (np.empty(pairs, dtype=index) for _ in range(3))
+        self._target = np.empty(pairs, dtype=index)
+        self._runs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (starts, entries, i, j)
+        self._batch_list: list[tuple[int, int, int, int]] = []  # (run, first row, end row, first pair)
         at = 0
         for b, offset in zip(blocks, np.concatenate([[0], np.cumsum(sizes)[:-1]]), strict=True):
             length = np.diff(b.indptr)
             for size in np.unique(length[length > 0]):
                 i, j = np.triu_indices(int(size))
                 rows = b.indptr[:-1][length == size] + offset
-                batch = max(1, 2**20 // i.size)
-                for k in range(0, rows.size, batch):
-                    starts = rows[k: k + batch]
+                self._runs.append((rows, np.arange(int(size)), i, j))
+                for lo, hi in self._batches(rows.size, i.size):
+                    self._batch_list.append((len(self._runs) - 1, lo, hi, at))
+                    starts = rows[lo:hi]
                     e1, e2 = (starts[:, None] + i).ravel(), (starts[:, None] + j).ravel()
                     c1, c2 = np.minimum(cols[e1], cols[e2]), np.maximum(cols[e1], cols[e2])
                     end = at + e1.size
-                    self._e1[at:end], self._e2[at:end] = e1, e2
                     self._target[at:end] = np.searchsorted(self._keys, c2 * n + c1)
                     at = end
+
+    @staticmethod
+    def _batches(rows: int, per_row: int) -> list[tuple[int, int]]:
+        """Row ranges [lo, hi) of at most GRAM_BLOCK pairs (``per_row`` each; at least one row)."""
+        step = max(1, GRAM_BLOCK // per_row)
+        return [(lo, min(lo + step, rows)) for lo in range(0, rows, step)]
+
+    def _products(self, data: np.ndarray, run: int, lo: int, hi: int) -> np.ndarray:
+        """The pair products of rows [lo, hi) of run ``run``, row by row (as ``_target`` lists them)."""
+        starts, entries, i, j = self._runs[run]
+        rows = data[starts[lo:hi, None] + entries]  # (rows, size): each row's entries
+        return (np.take(rows, i, axis=1) * np.take(rows, j, axis=1)).ravel()
 
     @staticmethod
     def canonical(blocks: list[sp.spmatrix]) -> list[sp.csr_matrix]:
@@ -324,7 +348,30 @@ class GramMatrix:
         scaled = [b.data if w is None else b.data * np.sqrt(w)[rows]
                   for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
         data = np.concatenate(scaled)
-        return np.bincount(self._target, data[self._e1] * data[self._e2], minlength=self._keys.size)
+        size = self._keys.size
+        if self._target.size < GRAM_SPLIT_FROM:
+            products = [self._products(data, run, lo, hi) for run, lo, hi, _ in self._batch_list]
+            return np.bincount(self._target, np.concatenate(products) if products else np.zeros(0), minlength=size)
+
+        def part(batches):  # the sum over a run of batches, one bincount per batch (bounded temporaries)
+            out = np.zeros(size)
+            for run, lo, hi, first in batches:
+                prod = self._products(data, run, lo, hi)
+                out += np.bincount(self._target[first:first + prod.size], prod, minlength=size)
+            return out
+
+        with ThreadPoolExecutor(GRAM_PARTS) as pool:
+            total, *rest = pool.map(part, self._parts())
+        for other in rest:
+            total += other
+        return total
+
+    def _parts(self) -> list[list[tuple[int, int, int, int]]]:
+        """The batches in GRAM_PARTS consecutive runs of about equal pair counts (fixed by the pattern alone)."""
+        firsts = np.array([b[3] for b in self._batch_list] + [self._target.size])
+        cuts = np.searchsorted(firsts, np.linspace(0, self._target.size, GRAM_PARTS + 1)[1:-1])
+        edges = [0, *cuts.tolist(), len(self._batch_list)]
+        return [self._batch_list[a:b] for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
     def diagonals(self, blocks: list[sp.spmatrix], weights: list[np.ndarray | None]) -> list[np.ndarray]:
         """Each block's own part of the diagonal, diag(M_b^T diag(w_b) M_b) (n,) per block (same arguments as
