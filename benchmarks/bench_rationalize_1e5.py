@@ -1,7 +1,8 @@
-"""Rationalisation at 1e5 nodes, whole and uncapped: K = 3 slide from the cached slide relaxation of thesis
-hex 223 x 223 (cached_relaxation.py), as ``hexframe run`` would rationalise it: issue 4's <= 120 s and <= 4 GB.
+"""Rationalisation at 1e5 nodes, whole and uncapped, thesis hex 223 x 223, K = 3 slide: from the raw grid (its
+node angles 61.5-157.9 degrees, so rationalize starts with the interior-point pass) and from the cached slide
+relaxation (cached_relaxation.py) as ``hexframe run`` would rationalise it: issue 4's <= 120 s and <= 4 GB.
 
-Its own script, so that run.py's process for it measures this run's peak memory alone. Skipped with --quick.
+Its own script, so that run.py's process for it measures these runs' peak memory alone. Skipped with --quick.
 """
 
 from __future__ import annotations
@@ -13,27 +14,31 @@ import hexframe as hf
 from common import emit, peak_rss_mb, quick, reference_note
 
 
-def main() -> None:
-    if quick():
-        return
-    srf = hf.load_surface("thesis")
-    frame = cached_relaxation.load(srf)
-    lo, hi = cached_relaxation.relax_angles(frame.n_nodes)
+def _run(srf, frame, label: str, extra: str) -> None:
+    """Time the whole K = 3 slide rationalisation of ``frame`` and emit its row against the 120 s bar."""
     t0 = time.perf_counter()
     rat = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="slide")
     t = time.perf_counter() - t0
     rep = rat.report
-    emit("rationalize", f"hex 223x223 from its cached slide relaxation (as hexframe run): {frame.n_nodes:,} nodes, "
-         "K=3 slide, the whole run", t, "s", "<= 120 s",
-         reference_note(f"converged={rep['converged']}, {rep['passes']} passes (interior-point pass: "
-                        f"{rep['interior_point_pass']}), {rep['iterations']} it, max|L-t| "
-                        f"{rep['max_length_error']:.3g}, deviation max {rep['deviation_max']:.3g} mm, envelope "
-                        f"{rep['envelope_ok']}; relaxed in [{lo:g}, {hi:g}] deg"),
+    emit("rationalize", f"hex 223x223 {label}: {frame.n_nodes:,} nodes, K=3 slide, the whole run", t, "s",
+         "<= 120 s", reference_note(f"converged={rep['converged']}, {rep['passes']} passes (interior-point pass: "
+                                    f"{rep['interior_point_pass']}), {rep['iterations']} it, max|L-t| "
+                                    f"{rep['max_length_error']:.3g}, deviation max {rep['deviation_max']:.3g} mm, "
+                                    f"envelope {rep['envelope_ok']}{extra}"),
          t <= 120.0 and rat.converged)
-    peak = peak_rss_mb()
-    emit("rationalize", "hex 223x223 from its cached slide relaxation: peak memory (this run alone)", peak, "MB",
-         "<= 4096 MB", "", peak <= 4096)
 
+
+def main() -> None:
+    if quick():
+        return
+    srf = hf.load_surface("thesis")
+    _run(srf, hf.tessellate(srf, cells=cached_relaxation.CELLS), "from the raw grid", "")
+    frame = cached_relaxation.load(srf)
+    lo, hi = cached_relaxation.relax_angles(frame.n_nodes)
+    _run(srf, frame, "from its cached slide relaxation (as hexframe run)", f"; relaxed in [{lo:g}, {hi:g}] deg")
+    peak = peak_rss_mb()
+    emit("rationalize", "hex 223x223, the two runs above: peak memory (this process alone)", peak, "MB",
+         "<= 4096 MB", "", peak <= 4096)
 
 if __name__ == "__main__":
     main()
