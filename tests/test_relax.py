@@ -414,3 +414,34 @@ def test_relax_result_repr_is_a_summary():
     assert f"std {b['std']:.4g} -> {a['std']:.4g}" in text and f"{b['variations']} -> {a['variations']}" in text
     assert f"converged={r.report['converged']}, {r.report['iterations']} iterations)" in text
     assert len(text) < 400 and "history" not in text and "movement" not in text
+
+
+def test_furthest_inside_stays_inside_where_the_envelope_is_not_convex_along_the_segment():
+    """The bisection finds the edge near a = 0.51 of a segment whose inside part is [0, 0.1) and (0.46, 0.51):
+    0.9 of that (0.459) is outside, so the point returned is one of the smaller back-offs, strictly inside; a
+    target inside is returned as is, and with nothing inside beyond the start, the start."""
+    relax_module = sys.modules["hexframe.relax"]
+
+    class Pocket:  # strictly_inside along the segment [0, 1] of the first coordinate
+        def __init__(self, spans):
+            self.spans = spans
+
+        def strictly_inside(self, x):
+            return any(a < x[0] < b for a, b in self.spans) or x[0] == 0.0
+
+    start, target = np.zeros(2), np.array([1.0, 2.0])
+    prob = Pocket([(0.0, 0.1), (0.46, 0.51)])
+    point = relax_module._furthest_inside(prob, start, target)
+    assert prob.strictly_inside(point) and 0.46 < point[0] < 0.51
+    assert point[1] == pytest.approx(2.0 * point[0])  # on the segment
+    assert relax_module._furthest_inside(Pocket([(0.0, 1.5)]), start, target) is target
+    assert np.array_equal(relax_module._furthest_inside(Pocket([]), start, target), start)
+
+
+def test_the_seed_grid_at_num_70_relaxes_with_a_sliding_boundary():
+    """The warm start's end, pulled 0.9 of the way back towards the feasible point, left one node angle at
+    59.91 degrees here, and the interior point refused to start (ValueError through relax and hexframe run)."""
+    s = hf.load_surface("thesis")
+    r = hf.relax(hf.tessellate(s, layout="thesis", num=70), s, "equalize", "slide")
+    assert r.report["converged"] and r.report["envelope_ok"]
+    assert r.report["after"]["std"] < 0.3 and r.report["after"]["variations"] < 40

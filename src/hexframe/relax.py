@@ -432,7 +432,11 @@ def _problem(frame: Frame, surface, held: np.ndarray, angles, target: float | No
 
 def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, steps: int = 30) -> np.ndarray:
     """The point ``inside + a (target - inside)``, ``a`` = 0.9 times the largest ``a`` in [0, 1] (bisection) that
-    is strictly inside the envelope (``target`` itself, a = 1, if it is inside); ``inside`` must be.
+    is strictly inside the envelope (``target`` itself, a = 1, if it is inside); ``inside`` must be. Always a
+    point strictly inside: the envelope need not be convex along the segment, so where 0.9 of the way falls
+    outside, 0.81, 0.729, ... of it (five tries) and then the bisection's own point are taken (the thesis grid
+    at num = 70, slide: 0.9 of the way left one node angle at 59.91 degrees, and the interior point refused
+    to start).
 
     The 0.9 keeps the interior point off the envelope's edge: started on it (slack ~1e-9) every step of the
     earlier barrier phase was rejected on the fixed thesis case with a 6-degree warm start (std stuck at
@@ -447,7 +451,11 @@ def _furthest_inside(prob: _Problem, inside: np.ndarray, target: np.ndarray, ste
             lo = a
         else:
             hi = a
-    return inside + _BACK_OFF * lo * (target - inside)
+    for a in lo * _BACK_OFF ** np.arange(1, 6):
+        point = inside + a * (target - inside)
+        if prob.strictly_inside(point):
+            return point
+    return inside + lo * (target - inside)  # strictly inside: the bisection's own point (``inside`` when lo = 0)
 
 
 def _relax_equalize(frame: Frame, surface, held: np.ndarray, angles, target, max_iter: int, margin: float,
