@@ -112,18 +112,22 @@ def _nudged(frame, surface, share: float, seed: int):
     return dataclasses.replace(frame, uv=uv, nodes=surface.evaluate(uv[:, 0], uv[:, 1]))
 
 
-def test_a_pass_missed_from_outside_the_envelope_restarts_from_the_relaxed_input(thesis, seed_frame):
-    """The seed grid nudged by 0.1 % of the domain (seed 1), K = 3, sliding boundary: the input is outside the
-    envelope (as the seed grid is) and the first pass misses. Measured before: seven passes, each from the last,
-    all missing (one angle outside the envelope). The second pass starts from the input relaxed on the surface
-    and meets the tolerance and the envelope on the surface."""
+def test_a_sliding_frame_outside_the_envelope_starts_from_its_relaxation(thesis, seed_frame):
+    """The seed grid nudged by 0.1 % of the domain (seed 1), sliding boundary: the input is outside the envelope
+    (as the seed grid is). K = 3 starts its first pass from the input relaxed on the surface and meets the
+    tolerance and the envelope on the surface in that pass (before session 18 the first pass started from the
+    input, missed, and the second started from the relaxation; before that, seven passes all missed). One
+    length keeps the grid as its first start; its first pass misses, and the second starts from the
+    relaxation (the branch for a missed pass from outside the envelope)."""
     g = _nudged(seed_frame, thesis, 0.001, 1)
     assert not hf.metrics.quality(g, thesis)["ok"]
     rat = hf.rationalize(g, thesis, lengths=3, tol=0.1, boundary="slide")
     rep = rat.report
-    assert rep["relaxed_start"]["from_pass"] == 2 and rep["relaxed_start"]["envelope_ok"]
-    assert rep["best_pass"] == 2 and rat.converged, rep["reason"]
+    assert rep["relaxed_start"]["from_pass"] == 1 and rep["relaxed_start"]["envelope_ok"]
+    assert rep["passes"] == 1 and rat.converged, rep["reason"]
     assert rep["max_length_error"] <= 0.1 and rep["deviation_max"] < 1e-3 and rep["quality"]["ok"]
+    one = hf.rationalize(g, thesis, lengths=1, tol=0.1, boundary="slide", restarts=1).report
+    assert one["passes"] == 2 and one["relaxed_start"]["from_pass"] == 2 and one["relaxed_start"]["envelope_ok"]
     # from an input inside the envelope a missed pass is followed by the interior-point pass from the input
     # (hexframe.solve_lifted), not by a relaxation: K = 1 with a sliding boundary, the first pass capped at 10
     # iterations (measured before that pass existed: two passes, both missing)
@@ -182,17 +186,21 @@ def test_a_free_relaxation_that_does_not_fit_leaves_the_passes_to_the_input(thes
 
 def test_relaxed_start_true_relaxes_first_for_any_k(thesis):
     """``relaxed_start=True``: the first pass starts from the input relaxed whatever K and the boundary (the seed
-    grid at num = 30, K = 3 slide: measured 1.95 s against 2.84 s from the grid); the default starts its first
-    pass from this input itself (which succeeds with most BLAS kernels; with OpenBLAS's Prescott kernels it
-    misses and the second pass starts from the relaxation, as a missed first pass from outside the envelope
-    asks)."""
+    grid at num = 30, K = 3 slide: measured 1.95 s against 2.84 s from the grid). The default does the same for
+    this sliding input outside the envelope (session 18), and for one length starts from the input itself
+    (which may miss, and the second pass start from the relaxation); False never relaxes."""
     f = hf.tessellate(thesis, layout="thesis", num=30)
     rat = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide", relaxed_start=True)
     rep = rat.report
     assert rep["relaxed_start"]["from_pass"] == 1 and rat.converged, rep["reason"]
     assert rep["iterations"] > rep["relaxed_start"]["iterations"] > 0
-    default = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide").report["relaxed_start"]
-    assert default is None or default["from_pass"] >= 2
+    default = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide").report
+    assert default["relaxed_start"] == {**rep["relaxed_start"], "seconds": default["relaxed_start"]["seconds"]}
+    assert default["iterations"] == rep["iterations"]
+    one = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="slide").report["relaxed_start"]
+    assert one is None or one["from_pass"] >= 2
+    never = hf.rationalize(f, thesis, lengths=3, tol=0.1, boundary="slide", relaxed_start=False, restarts=1)
+    assert never.report["relaxed_start"] is None
 
 
 def test_positions_offset_along_normal(thesis):

@@ -764,10 +764,11 @@ def rationalize(
         lowers the worst deviation; ``report["tighten"]`` says what it did (``after_pass``: which pass). The
         lengths then sit anywhere within the tolerance, not at the targets exactly.
     relaxed_start : bool, optional
-        ``solve``: None (the default) relaxes the input where ``restarts`` says (a free boundary, and after a
-        first pass missed from outside the envelope); True starts the first pass from the input
-        relaxed, whatever K and the boundary (from the input itself where the relaxation misses the envelope);
-        False never relaxes (every pass starts from the input or from the last pass).
+        ``solve``: None (the default) relaxes the input where ``restarts`` says (a free boundary; a sliding
+        one from outside the envelope with K > 1, before the first pass; and after a first pass missed from
+        outside the envelope); True starts the first pass from the input relaxed, whatever K and the boundary
+        (from the input itself where the relaxation misses the envelope); False never relaxes (every pass
+        starts from the input or from the last pass).
 
     Returns
     -------
@@ -829,13 +830,20 @@ def rationalize(
 
         free_first = (relaxed_start is None and boundary == "free" and asked is not None
                       and cover_count(lens0, t) > asked)
-        if relaxed_start or free_first:
+        # a sliding frame outside the envelope (the seed's grid), K > 1: the passes start from its relaxation, as
+        # they did after a first pass missed, and as hexframe run does (thesis K = 3 slide from twelve starts
+        # moved by 1e-13: 118-387 iterations from the grid, the relaxation's 87 + 97 every time; K = 2 mean
+        # 6.8 s against 10.0). One length stays with the grid: from the relaxation it ended 4.3-4.4 mm off the
+        # surface at num = 20 and 30, from the grid on it (docs/rationalize.md, session 18)
+        slide_first = (relaxed_start is None and boundary == "slide" and not one
+                       and not metrics.quality(frame, surface, angles)["ok"])
+        if relaxed_start or free_first or slide_first:
             # a free boundary: the relaxation makes every length equal on the surface where it converges, which
             # one target fits (and so K): the passes start from it where it did (it met the envelope and its
             # lengths fit the targets asked), otherwise from the input
             given = float(np.ravel(targets)[0]) if one and targets is not None and fix_targets else None
             start, relaxed = _relaxed_input(frame, surface, boundary, angles, budget, 1, callback, t, given,
-                                            None if relaxed_start else asked)
+                                            asked if free_first else None)
             total_iters, input_checked = relaxed["iterations"], True
             if start is not None:
                 current, clus_a = origin, clus_origin = clustered(start)
