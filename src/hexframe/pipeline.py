@@ -730,7 +730,7 @@ def cell_shape_note(initial: Frame, relaxed: Frame, surface: NurbsSurface, relax
     regular = tessellate(surface, layout="hex", strut_length=drawn, orientation=params.get("orientation", "v"),
                          region=params.get("region"))
     cells, counts = list(params.get("cells", [])), list(regular.params["cells"])
-    if counts == cells:
+    if len(cells) != 2 or counts == cells:  # a hex frame without its counts (built by hand) gets no note
         return None
     shape = "flattened" if flattening < 1.0 else "stretched"
     stage = "relaxed" if relaxed_by != "none" else "drawn"
