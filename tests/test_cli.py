@@ -78,6 +78,13 @@ def test_cells_far_from_regular_hexagons_get_a_note(tmp_path, capsys):
     assert 1 / 1.25 < s["initial"]["cell_flattening"] < 1.25
     rc, _, stderr = _run(capsys, "run", "--layout", "hex", "--cells", "8", "4", "--out", str(tmp_path / "c"), "--quiet")
     assert rc == 0 and stderr == "" and _summary(tmp_path / "c")["notes"] == [note]
+    from hexframe.pipeline import cell_shape_note
+
+    srf = hf.load_surface("thesis")
+    drawn = hf.tessellate(srf, layout="hex", cells=(8, 4))
+    assert cell_shape_note(drawn, drawn, srf, "none").startswith("the 8 x 4 cells are stretched 1.95x")
+    by_hand = hf.Frame(drawn.nodes, drawn.uv, drawn.struts, drawn.cells, drawn.boundary, "hex", {})
+    assert cell_shape_note(by_hand, by_hand, srf, "none") is None  # no counts to name
 
 
 def test_version_help_and_unknown_command(capsys):
