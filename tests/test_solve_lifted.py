@@ -9,7 +9,7 @@ import hexframe as hf
 from hexframe import metrics
 from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
-from hexframe.solve_lifted import SCALE_SHARE, lifted_problem
+from hexframe.solve_lifted import SCALE_SHARE, TAU_DONE, lifted_pass, lifted_problem
 
 solve = importlib.import_module("hexframe.solve")
 ANGLES = (60.0, 165.0)
@@ -69,6 +69,7 @@ def test_lifted_pass_meets_the_band_with_the_envelope_and_the_scale(thesis):
     x, uv, tg, assign, info = out
     rec = info["stages"][0]["interior_point"]
     assert rec["reason"].startswith("solved") and rec["tau_start"] > 10.0
+    assert not any(r["on_surface"] for r in rec["rounds"])  # the scale is bounded: no round on the surface
     assert rec["band"] == pytest.approx(0.05) and rec["band"] + rec["tau"] < 0.1
     g = f.with_nodes(x, uv)
     err = np.abs(metrics.strut_lengths(g) - tg[assign])
@@ -86,3 +87,46 @@ def test_lifted_pass_needs_a_start_inside_the_envelope(thesis, seed_frame):
     clus = solve._initial_clustering(metrics.strut_lengths(seed_frame), 3, 0.1, "kmeans", None)
     assert solve._lifted(seed_frame, thesis, clus, boundary="slide", held_targets=np.zeros(clus.k, dtype=bool),
                          tol=0.1, angles=ANGLES, max_iter=10) is None
+
+
+def _lifted(frame, surface, k, boundary):
+    clus = solve._initial_clustering(metrics.strut_lengths(frame), k, 0.1, "kmeans", None)
+    x, uv, tg, assign, info = solve._lifted(frame, surface, clus, boundary=boundary,
+                                            held_targets=np.zeros(clus.k, dtype=bool), tol=0.1, angles=ANGLES,
+                                            max_iter=400)
+    g = frame.with_nodes(x, uv)
+    return g, np.abs(metrics.strut_lengths(g) - tg[assign]), info["stages"][0]["interior_point"]
+
+
+def test_lifted_pass_from_the_surface_stays_on_it_where_the_bands_allow(thesis):
+    """Hex 10 x 10 cells, raw grid, K = 2 slide: the bands can be met on the surface, so the pass ends in its
+    first round, over (u, v) alone: every node exactly on the surface, every strut within its band."""
+    f = hf.tessellate(thesis, cells=(10, 10))
+    g, err, rec = _lifted(f, thesis, 2, "slide")
+    assert rec["on_surface"] and len(rec["rounds"]) == 1 and rec["tau"] <= TAU_DONE * 0.1
+    assert err.max() <= rec["band"] + max(rec["tau"], 0.0) + 1e-9
+    assert thesis.closest_point(g.nodes)[2].max() < 1e-9
+    assert metrics.quality(g, thesis, ANGLES)["ok"]
+
+
+def test_lifted_pass_leaves_the_surface_where_the_bands_need_it(thesis):
+    """Hex 6 x 6 cells, K = 1 slide: one length does not fit the doubly curved surface with the boundary on its
+    edges, so the round on the surface leaves tau far above its goal, and the rounds off the surface then run
+    from the start exactly as without the surface round, bringing every strut within the tolerance with nodes
+    off the surface."""
+    f = hf.tessellate(thesis, cells=(6, 6))
+    clus, prob, terms, z = _setup(f, thesis, 1, "slide")
+    on = solve._Problem(f, thesis, clus.k, "slide", np.zeros(clus.k, dtype=bool), True)
+    kw = {"tol": 0.1, "angles": ANGLES, "max_iter": 400, "hold_scale": False}
+    z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
+    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_prob=on, **kw)
+    first, *after = rec["rounds"]
+    assert first["on_surface"] and first["tau"] > 10 * 0.1 and not rec["on_surface"]
+    assert after == rec_plain["rounds"] and np.array_equal(z_end, z_plain)
+    assert rec["iterations"] == first["iterations"] + rec_plain["iterations"]
+    uvh, tg = prob.split(z_end)
+    g = f.with_nodes(st.positions(thesis, uvh, derivatives=False)[0], uvh[:, :2])
+    assert rec["band"] + rec["tau"] < 0.1
+    assert np.abs(metrics.strut_lengths(g) - tg[clus.assignment]).max() <= rec["band"] + max(rec["tau"], 0.0) + 1e-9
+    assert thesis.closest_point(g.nodes)[2].max() > 1.0
+    assert metrics.quality(g, thesis, ANGLES)["ok"]

@@ -221,6 +221,8 @@ def _nearest(values: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 _TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize spends the tolerance on it
 _TIGHTEN_ITER = 300  # interior-point iterations at most for it
+# a node offset below this share of the median strut is on the surface (the interior-point pass's start)
+_ON_SURFACE = 1e-9
 _LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)
 # nodes from which a free frame inside the envelope starts with the interior-point pass: on held-scale
 # relaxations of 3,321-9,898 nodes the first LM pass missed on 5 of 6 (thesis hex 30 x 60 to 50 x 97, K = 2, 3;
@@ -496,14 +498,23 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
     ``frame`` is not strictly inside the envelope. A free boundary holds the free targets' mean within
     ``scale_share`` of its start. ``callback`` as rationalize's (stage "interior point")."""
     n, k = frame.n_nodes, clus.k
-    z = np.concatenate([_foot_offsets(frame, surface).ravel(), clus.targets.astype(np.float64)])
+    uvh = _foot_offsets(frame, surface)
     prob = _Problem(frame, surface, k, boundary, held_targets, False)
+    # a start on the surface, the scale not bounded: the pass's first round stays on it (lifted_pass). With the
+    # scale bounded (a free boundary, free targets) that round mostly missed: eight held-scale free frames took
+    # 5.5 % longer in all with it, up to 14 % (docs/rationalize.md, session 19), so those keep the lifted rounds
+    surface_prob = None
+    bounded = boundary == "free" and not np.all(held_targets)
+    if not bounded and np.abs(uvh[:, 2]).max() <= _ON_SURFACE * float(np.median(metrics.strut_lengths(frame))):
+        surface_prob = _Problem(frame, surface, k, boundary, held_targets, True)
+    z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
     cells = _convex_cells(frame, surface, 0.0)
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, corners=cells["corners"], axes=cells["axes"])
     cb = None if callback is None else (
         lambda it, cost: callback({"stage": "interior point", "iteration": it, "cost": cost}))
     out = lifted_pass(prob, terms, z, clus.assignment, tol=tol, angles=angles, max_iter=max_iter,
-                      hold_scale=boundary == "free", scale_share=scale_share, callback=cb)
+                      hold_scale=boundary == "free", scale_share=scale_share, surface_prob=surface_prob,
+                      callback=cb)
     if out is None:
         return None
     uvh, tg = prob.split(out[0])

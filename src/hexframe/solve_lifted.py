@@ -13,7 +13,8 @@ by the primal-dual interior point of :mod:`hexframe.interior`, lifted so that it
 ``tau`` starts where every strut is inside its band and falls towards 0; ``w`` (dimensionless) grows round by
 round (``TAU_WEIGHTS``, each round from the last one's end) until tau is well below ``tol - band``: a light
 weight lets the first round move far in few iterations, a heavy one then drives tau to 0. The pass succeeds
-when ``band + tau < tol``. The corner turns are
+when ``band + tau < tol``. From a start on the surface a first round runs with every h held at 0, over (u, v)
+alone, and ends the pass where it succeeds (:func:`lifted_pass`). The corner turns are
 what keep cells from folding: with the node angles alone the cells crumpled (hex 50 x 97 K = 3, held scale:
 3,716 reflex corners and 134 inverted or self-intersecting cells, every strut and angle met), as nodes rise
 and fall a few degrees off their neighbours' plane and a 165-degree corner turns past 180 in projection. The
@@ -208,34 +209,52 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 
 
 def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float, angles: tuple[float, float],
-                max_iter: int, hold_scale: bool, scale_share: float = SCALE_SHARE,
+                max_iter: int, hold_scale: bool, scale_share: float = SCALE_SHARE, surface_prob=None,
                 callback: Callable[[int, float], None] | None = None) -> tuple[np.ndarray, dict] | None:
     """Run the pass from ``z0`` (arguments as :func:`lifted_problem`'s): a round per weight of ``TAU_WEIGHTS``,
     each from the last one's end, until tau is at most ``TAU_DONE * tol``; ``max_iter`` interior-point
-    iterations at most per round, ``callback(iteration, cost)`` after each (counted over the rounds). Returns
-    the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record (iterations, reason, the
-    band, tau at the start and at each round's end, the scale's share and bounds, seconds, the linear solver);
-    None when the start is not strictly inside the node-angle envelope."""
-    z, done, record = z0, 0, {"iterations": 0, "seconds": 0.0, "tau_rounds": []}
-    step = None if callback is None else (lambda it, cost: callback(done + it, cost))
-    for weight in TAU_WEIGHTS:
-        lp = lifted_problem(prob, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
-                            weight=weight, origin=z0, scale_share=scale_share)
-        if lp is None:
-            return None
-        settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3,
-                              solver="cholesky")
-        res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper, settings=settings,
-                             curvature=lp.curvature, values=lp.values, callback=step)
-        record.setdefault("tau_start", float(lp.zr0[-1]))
-        done += res.iterations
-        record.update(iterations=done, reason=res.reason, band=lp.band, tau=float(res.x[-1]),
-                      mean_bounds=None if lp.mean_bounds is None else list(lp.mean_bounds),
-                      scale_share=None if lp.mean_bounds is None else scale_share,
-                      seconds=record["seconds"] + res.seconds,
-                      linear_solver=resolve_solver(settings.solver, lp.zr0.size, steady=True))
-        record["tau_rounds"].append(float(res.x[-1]))
-        z = lp.full(res.x)
-        if res.x[-1] <= TAU_DONE * tol:
-            break
+    iterations at most per round, ``callback(iteration, cost)`` after each (counted over the rounds).
+
+    ``surface_prob``: the same free variables with every offset h held, for a start on the surface. The pass
+    then first runs one round at ``TAU_WEIGHTS[0]`` on the surface (h = 0, over (u, v) alone: two unknowns a
+    node against three, so a cheaper factorisation); where that round leaves tau at most ``TAU_DONE * tol`` the
+    pass ends there, every node on the surface, and otherwise the rounds above run from ``z0`` as without it.
+    (From the surface round's end they jammed: thesis hex 40 x 80 K = 2 free, tau 0.59 on the surface, then
+    0.49 off it, against 0.006 from ``z0``.) docs/rationalize.md, session 19.
+
+    Returns the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record: iterations and
+    seconds over every round, and the last round's reason, band, tau, the scale's share and bounds and linear
+    solver; ``tau_start``, the first round's; ``rounds``, each round's weight, whether it ran on the surface, its
+    iterations and tau at its end; ``on_surface``, whether the result is the surface round's. None when the
+    start is not strictly inside the node-angle envelope."""
+    record = {"iterations": 0, "seconds": 0.0, "rounds": [], "on_surface": False}
+    step = None if callback is None else (lambda it, cost: callback(record["iterations"] + it, cost))
+    legs = [(prob, z0, TAU_WEIGHTS)]
+    if surface_prob is not None:
+        zs = z0.copy()
+        zs[2:3 * prob.n:3] = 0.0
+        legs.insert(0, (surface_prob, zs, TAU_WEIGHTS[:1]))
+    for stage, z, weights in legs:
+        start = z
+        for weight in weights:
+            lp = lifted_problem(stage, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
+                                weight=weight, origin=start, scale_share=scale_share)
+            if lp is None:
+                return None
+            settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3,
+                                  solver="cholesky")
+            res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper,
+                                 settings=settings, curvature=lp.curvature, values=lp.values, callback=step)
+            record.setdefault("tau_start", float(lp.zr0[-1]))
+            record.update(iterations=record["iterations"] + res.iterations, reason=res.reason, band=lp.band,
+                          tau=float(res.x[-1]), mean_bounds=None if lp.mean_bounds is None else list(lp.mean_bounds),
+                          scale_share=None if lp.mean_bounds is None else scale_share,
+                          seconds=record["seconds"] + res.seconds,
+                          linear_solver=resolve_solver(settings.solver, lp.zr0.size, steady=True))
+            record["rounds"].append({"weight": weight, "on_surface": stage is surface_prob,
+                                     "iterations": res.iterations, "tau": float(res.x[-1])})
+            z = lp.full(res.x)
+            if res.x[-1] <= TAU_DONE * tol:
+                record["on_surface"] = stage is surface_prob
+                return z, record
     return z, record
