@@ -48,6 +48,7 @@ from .solve_lifted import (
     corner_turn_values,
     corner_turns,
     lifted_pass,
+    scale_is_bounded,
     target_mean,
 )
 from .solve_terms import (
@@ -503,9 +504,9 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
     # a start on the surface, the scale not bounded: the pass's first round stays on it (lifted_pass). With the
     # scale bounded (a free boundary, free targets) that round mostly missed: eight held-scale free frames took
     # 5.5 % longer in all with it, up to 14 % (docs/rationalize.md, session 19), so those keep the lifted rounds
-    surface_prob = None
-    bounded = boundary == "free" and not np.all(held_targets)
-    if not bounded and np.abs(uvh[:, 2]).max() <= _ON_SURFACE * float(np.median(metrics.strut_lengths(frame))):
+    surface_prob, hold_scale = None, boundary == "free"
+    on_surface = np.abs(uvh[:, 2]).max() <= _ON_SURFACE * float(np.median(metrics.strut_lengths(frame)))
+    if on_surface and not scale_is_bounded(prob, hold_scale):
         surface_prob = _Problem(frame, surface, k, boundary, held_targets, True)
     z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
     cells = _convex_cells(frame, surface, 0.0)
@@ -513,8 +514,7 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
     cb = None if callback is None else (
         lambda it, cost: callback({"stage": "interior point", "iteration": it, "cost": cost}))
     out = lifted_pass(prob, terms, z, clus.assignment, tol=tol, angles=angles, max_iter=max_iter,
-                      hold_scale=boundary == "free", scale_share=scale_share, surface_prob=surface_prob,
-                      callback=cb)
+                      hold_scale=hold_scale, scale_share=scale_share, surface_prob=surface_prob, callback=cb)
     if out is None:
         return None
     uvh, tg = prob.split(out[0])

@@ -45,7 +45,7 @@ from .solve_terms import (
 )
 
 __all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "corner_turns", "corner_turn_values", "corner_limit",
-           "target_mean", "scale_bounds",
+           "target_mean", "scale_is_bounded", "scale_bounds",
            "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE", "WIDE_SCALE_SHARE"]
 
 BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau and for the tightening after it
@@ -89,6 +89,11 @@ def target_mean(n: int, assignment: np.ndarray, targets: np.ndarray) -> tuple[np
     over the full vector of ``n`` nodes and the targets; ``assignment`` (m,) each strut's class."""
     share = np.bincount(assignment, minlength=targets.size) / assignment.size
     return np.array([share @ targets]), np.zeros(targets.size, dtype=np.int64), 3 * n + np.arange(targets.size), share
+
+
+def scale_is_bounded(prob, hold_scale: bool) -> bool:
+    """Whether the pass bounds the targets' strut-weighted mean: ``hold_scale`` with a free target in ``prob``."""
+    return hold_scale and bool(np.any(prob.colmap[3 * prob.n:] >= 0))
 
 
 def scale_bounds(assignment: np.ndarray, targets: np.ndarray, share: float = SCALE_SHARE) -> tuple[float, float]:
@@ -157,7 +162,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     err0 = metrics.lengths(x0, terms.struts) - tg0[assignment]
     tau0 = max(float(np.abs(err0).max(initial=0.0)) - band, 0.0) + 0.2 * tol
 
-    scaled = hold_scale and bool(np.any(prob.colmap[3 * n:] >= 0))
+    scaled = scale_is_bounded(prob, hold_scale)
     mean_bounds = scale_bounds(assignment, tg_o, scale_share) if scaled else None
     one, a_idx = np.ones(m), np.arange(m)
     c_lo = np.concatenate([[mean_bounds[0]] if scaled else [], np.full(m, -band), np.full(m, -np.inf),
