@@ -56,6 +56,17 @@ def test_lifted_jacobians_match_finite_differences(thesis):
     r, _, c, _ = lp.fun(zr)
     rv, cv = lp.values(zr)
     assert np.allclose(r, rv, rtol=0, atol=1e-12) and np.allclose(c, cv, rtol=0, atol=1e-12)
+    # with the nodes' movement in the objective: its rows too, and again the same values
+    moving = lifted_problem(prob, terms, z, clus.assignment, tol=0.1, angles=ANGLES, hold_scale=True,
+                            movement_weight=0.7)
+    r_m, jac_m = moving.fun(zr)[:2]
+    assert r_m.size == r.size + 3 * f.n_nodes and np.array_equal(r_m[:r.size], r)
+    assert np.abs(r_m[r.size:]).max() > 0.1  # the perturbed nodes have moved from the start
+
+    def residuals(x):
+        return moving.fun(x)[:2]
+    assert check_jacobian(residuals, zr, h=1e-6) < 1e-6 * max(1.0, float(np.abs(jac_m).max()))
+    assert np.allclose(r_m, moving.values(zr)[0], rtol=0, atol=1e-12)
 
 
 def test_lifted_pass_meets_the_band_with_the_envelope_and_the_scale(thesis):
@@ -104,9 +115,46 @@ def test_lifted_pass_from_the_surface_stays_on_it_where_the_bands_allow(thesis):
     f = hf.tessellate(thesis, cells=(10, 10))
     g, err, rec = _lifted(f, thesis, 2, "slide")
     assert rec["on_surface"] and len(rec["rounds"]) == 1 and rec["tau"] <= TAU_DONE * 0.1
+    assert rec["rounds"][0]["movement_weight"] == 0.0  # a raw grid's lengths are far from their targets
     assert err.max() <= rec["band"] + max(rec["tau"], 0.0) + 1e-9
     assert thesis.closest_point(g.nodes)[2].max() < 1e-9
     assert metrics.quality(g, thesis, ANGLES)["ok"]
+
+
+def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypatch):
+    """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3 slide: its lengths nearly fit their
+    targets, so the round on the surface also weighs the nodes' movement. It meets the bands there with the
+    nodes moved less than a fifth as far as without the term (measured: 2.6 mm against 33.5 mm on ~120 mm
+    struts), every strut within its band."""
+    f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
+    clus = solve._initial_clustering(metrics.strut_lengths(f), 3, 0.1, "kmeans", None)
+    assert solve._fits_nearly(metrics.strut_lengths(f), clus)
+    g, err, rec = _lifted(f, thesis, 3, "slide")
+    assert rec["on_surface"] and len(rec["rounds"]) == 1
+    assert rec["rounds"][0]["movement_weight"] == pytest.approx(np.sqrt(solve._MOVEMENT / f.n_nodes))
+    assert err.max() <= rec["band"] + max(rec["tau"], 0.0) + 1e-9 and rec["band"] + rec["tau"] <= 0.1
+    assert thesis.closest_point(g.nodes)[2].max() < 1e-9 and metrics.quality(g, thesis, ANGLES)["ok"]
+    monkeypatch.setattr(solve, "_MOVEMENT", 0.0)
+    g_far, _, rec_far = _lifted(f, thesis, 3, "slide")
+    assert rec_far["on_surface"] and rec_far["rounds"][0]["movement_weight"] == 0.0
+    moved = np.linalg.norm(g.nodes - f.nodes, axis=1).mean()
+    assert moved < 0.2 * np.linalg.norm(g_far.nodes - f.nodes, axis=1).mean()
+
+
+def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_without_it(thesis):
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.21 as _lifted would
+    weigh it): that round ends with tau far above its goal, and a round on the surface without the term follows
+    from the start, with the same bits as the pass without the term."""
+    f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
+    clus, prob, terms, z = _setup(f, thesis, 3, "slide")
+    on = solve._Problem(f, thesis, clus.k, "slide", np.zeros(clus.k, dtype=bool), True)
+    kw = {"tol": 0.1, "angles": ANGLES, "max_iter": 400, "hold_scale": False, "surface_prob": on}
+    z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
+    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=6.0, **kw)
+    first, *after = rec["rounds"]
+    assert first["movement_weight"] == 6.0 and first["on_surface"] and first["tau"] > TAU_DONE * 0.1
+    assert after == rec_plain["rounds"] and len(after) == 1 and rec["on_surface"]
+    assert np.array_equal(z_end, z_plain)
 
 
 def test_lifted_pass_leaves_the_surface_where_the_bands_need_it(thesis):

@@ -224,6 +224,14 @@ _TIGHTEN_ABOVE = 1e-3  # worst deviation (surface units) above which rationalize
 _TIGHTEN_ITER = 300  # interior-point iterations at most for it
 # a node offset below this share of the median strut is on the surface (the interior-point pass's start)
 _ON_SURFACE = 1e-9
+# the round on the surface also weighs how far the nodes move, by w_m^2 = _MOVEMENT / n (solve_lifted), where
+# the start's lengths nearly fit its targets (_fits_nearly: rms misfit at most _MOVEMENT_FIT of the mean strut).
+# Without it the round moved relaxed frames' nodes 6-18 mm (the thesis case 18.2 mm on 51 mm struts); with it
+# 0.001-0.6 mm. From raw grids, where every node must move, it crawled (10^5 nodes: 287 iterations against 25).
+# _MOVEMENT = 1 / 3 / 10: the 10^5-node cached relaxation 39 / 37 / 34 iterations (29 without), vault hex 20 x 80
+# 103 / 79 / 61 (37), thesis hex 70 x 70 58 / 43 / 50 (32); docs/rationalize.md, session 20
+_MOVEMENT = 10.0
+_MOVEMENT_FIT = 0.02
 _LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)
 # nodes from which a free frame inside the envelope starts with the interior-point pass: on held-scale
 # relaxations of 3,321-9,898 nodes the first LM pass missed on 5 of 6 (thesis hex 30 x 60 to 50 x 97, K = 2, 3;
@@ -491,6 +499,13 @@ def start_angles(n_nodes: int, boundary: str, angles: tuple[float, float]) -> tu
     return float(angles[0]), float(angles[1])
 
 
+def _fits_nearly(lengths: np.ndarray, clus: Clustering) -> bool:
+    """Whether ``lengths`` (m,) nearly fit ``clus``'s targets already: their rms misfit is at most
+    ``_MOVEMENT_FIT`` of their mean (a relaxation's: 0.2-0.5 %; a raw grid's: 10-14 %)."""
+    misfit = lengths - clus.targets[clus.assignment]
+    return bool(np.sqrt(np.mean(misfit**2)) <= _MOVEMENT_FIT * float(lengths.mean()))
+
+
 def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targets: np.ndarray, tol: float,
             angles: tuple[float, float], max_iter: int, scale_share: float = SCALE_SHARE, callback=None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict] | None:
@@ -504,17 +519,21 @@ def _lifted(frame: Frame, surface, clus: Clustering, *, boundary: str, held_targ
     # a start on the surface, the scale not bounded: the pass's first round stays on it (lifted_pass). With the
     # scale bounded (a free boundary, free targets) that round mostly missed: eight held-scale free frames took
     # 5.5 % longer in all with it, up to 14 % (docs/rationalize.md, session 19), so those keep the lifted rounds
-    surface_prob, hold_scale = None, boundary == "free"
-    on_surface = np.abs(uvh[:, 2]).max() <= _ON_SURFACE * float(np.median(metrics.strut_lengths(frame)))
+    surface_prob, hold_scale, moving = None, boundary == "free", 0.0
+    lengths = metrics.strut_lengths(frame)
+    on_surface = np.abs(uvh[:, 2]).max() <= _ON_SURFACE * float(np.median(lengths))
     if on_surface and not scale_is_bounded(prob, hold_scale):
         surface_prob = _Problem(frame, surface, k, boundary, held_targets, True)
+        if _fits_nearly(lengths, clus):
+            moving = np.sqrt(_MOVEMENT / n)
     z = np.concatenate([uvh.ravel(), clus.targets.astype(np.float64)])
     cells = _convex_cells(frame, surface, 0.0)
     terms = Terms(n, frame.struts, angle_triples(n, frame.struts), k, corners=cells["corners"], axes=cells["axes"])
     cb = None if callback is None else (
         lambda it, cost: callback({"stage": "interior point", "iteration": it, "cost": cost}))
     out = lifted_pass(prob, terms, z, clus.assignment, tol=tol, angles=angles, max_iter=max_iter,
-                      hold_scale=hold_scale, scale_share=scale_share, surface_prob=surface_prob, callback=cb)
+                      hold_scale=hold_scale, scale_share=scale_share, surface_prob=surface_prob,
+                      surface_movement=moving, callback=cb)
     if out is None:
         return None
     uvh, tg = prob.split(out[0])

@@ -5,6 +5,7 @@ relaxed frame, typically at 10^4 nodes and up), this pass solves the rationalisa
 by the primal-dual interior point of :mod:`hexframe.interior`, lifted so that its start is strictly feasible:
 
     min  1/2 sum h^2 + 1/2 (w tau)^2      over the nodes' (u, v, h), the free targets and tau
+         [+ 1/2 w_m^2 sum |x - x_start|^2, the nodes' movement, in a round on the surface from a relaxation]
     s.t. -band - tau <= L_s - t_{c(s)} <= band + tau        every strut
          lo <= theta <= hi                                   every node angle
          turn_c >= min(0, turn_c(start) - 0.02)              every cell corner (3D turn sine about its normal)
@@ -39,6 +40,7 @@ from .solve_terms import (
     closeness,
     length,
     length_curvature,
+    movement,
     positions,
     turn,
     turn_values,
@@ -125,7 +127,8 @@ class LiftedProblem:
 
 def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float,
                    angles: tuple[float, float], hold_scale: bool, weight: float = TAU_WEIGHTS[0],
-                   origin: np.ndarray | None = None, scale_share: float = SCALE_SHARE) -> LiftedProblem | None:
+                   origin: np.ndarray | None = None, scale_share: float = SCALE_SHARE,
+                   movement_weight: float = 0.0) -> LiftedProblem | None:
     """The pass's problem from ``z0`` (see the module's docstring).
 
     Parameters
@@ -140,6 +143,8 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     weight : w, tau's weight
     origin : (3n + K,) the vector the corner-turn and scale bounds are measured from (default z0: the pass's
         first round; later rounds start elsewhere but keep its bounds)
+    movement_weight : w_m >= 0 (dimensionless); above 0 the objective also has ``1/2 w_m^2 sum |x - x_o|^2``,
+        every node's movement from its position ``x_o`` at ``origin``
 
     Returns
     -------
@@ -158,7 +163,8 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     if not np.all((theta0 > lo_a) & (theta0 < hi_a)):
         return None
     uvh_o, tg_o = prob.split(z0 if origin is None else origin)
-    turn_hi = corner_limit(terms, positions(prob.surface, uvh_o, derivatives=False)[0])
+    x_o = positions(prob.surface, uvh_o, derivatives=False)[0]
+    turn_hi = corner_limit(terms, x_o)
     err0 = metrics.lengths(x0, terms.struts) - tg0[assignment]
     tau0 = max(float(np.abs(err0).max(initial=0.0)) - band, 0.0) + 0.2 * tol
 
@@ -181,9 +187,11 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 
     def fun(zr):
         uvh, tg, tau, (x, dx) = state(zr)
-        r, jac = assemble([closeness(terms, uvh), (np.array([weight * tau]), np.zeros(1, dtype=np.int64),
-                                                    np.array([tcol]), np.array([weight]))], nf + 1, colmap,
-                          layouts[0])
+        objective = [closeness(terms, uvh), (np.array([weight * tau]), np.zeros(1, dtype=np.int64),
+                                             np.array([tcol]), np.array([weight]))]
+        if movement_weight > 0.0:
+            objective.append(movement(x, dx, x_o, movement_weight))
+        r, jac = assemble(objective, nf + 1, colmap, layouts[0])
         e, rows, cols, vals = length(terms, x, dx, tg, assignment)
         rows2, cols2 = np.concatenate([rows, a_idx]), np.concatenate([cols, np.full(m, tcol)])
         blocks = [target_mean(n, assignment, tg)] if scaled else []
@@ -200,7 +208,10 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
         e = metrics.lengths(x, terms.struts) - tg[assignment]
         parts = [target_mean(n, assignment, tg)[0]] if scaled else []
         parts += [e + tau, e - tau, angle_values(terms, x, None)[0], corner_turn_values(terms, x)]
-        return np.append(uvh[:, 2], weight * tau), np.concatenate(parts)
+        r = np.append(uvh[:, 2], weight * tau)
+        if movement_weight > 0.0:
+            r = np.concatenate([r, movement_weight * (x - x_o).ravel()])
+        return r, np.concatenate(parts)
 
     def curvature(zr, y):  # each strut's |y| d2L, positive semidefinite (as the tightening's)
         _, _, _, (x, dx) = state(zr)
@@ -215,7 +226,8 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
 
 def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float, angles: tuple[float, float],
                 max_iter: int, hold_scale: bool, scale_share: float = SCALE_SHARE, surface_prob=None,
-                callback: Callable[[int, float], None] | None = None) -> tuple[np.ndarray, dict] | None:
+                surface_movement: float = 0.0, callback: Callable[[int, float], None] | None = None
+                ) -> tuple[np.ndarray, dict] | None:
     """Run the pass from ``z0`` (arguments as :func:`lifted_problem`'s): a round per weight of ``TAU_WEIGHTS``,
     each from the last one's end, until tau is at most ``TAU_DONE * tol``; ``max_iter`` interior-point
     iterations at most per round, ``callback(iteration, cost)`` after each (counted over the rounds).
@@ -227,23 +239,29 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     (From the surface round's end they jammed: thesis hex 40 x 80 K = 2 free, tau 0.59 on the surface, then
     0.49 off it, against 0.006 from ``z0``.) docs/rationalize.md, session 19.
 
+    ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
+    near the start's positions; where it misses, a round on the surface without it follows, from ``z0`` too
+    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). docs/rationalize.md,
+    session 20.
+
     Returns the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record: iterations and
     seconds over every round, and the last round's reason, band, tau, the scale's share and bounds and linear
     solver; ``tau_start``, the first round's; ``rounds``, each round's weight, whether it ran on the surface, its
-    iterations and tau at its end; ``on_surface``, whether the result is the surface round's. None when the
-    start is not strictly inside the node-angle envelope."""
+    movement weight, iterations and tau at its end; ``on_surface``, whether the result is a surface round's.
+    None when the start is not strictly inside the node-angle envelope."""
     record = {"iterations": 0, "seconds": 0.0, "rounds": [], "on_surface": False}
     step = None if callback is None else (lambda it, cost: callback(record["iterations"] + it, cost))
-    legs = [(prob, z0, TAU_WEIGHTS)]
+    legs = [(prob, z0, TAU_WEIGHTS, 0.0)]
     if surface_prob is not None:
         zs = z0.copy()
         zs[2:3 * prob.n:3] = 0.0
-        legs.insert(0, (surface_prob, zs, TAU_WEIGHTS[:1]))
-    for stage, z, weights in legs:
+        legs[:0] = [(surface_prob, zs, TAU_WEIGHTS[:1], moving)
+                    for moving in ((surface_movement, 0.0) if surface_movement > 0.0 else (0.0,))]
+    for stage, z, weights, moving in legs:
         start = z
         for weight in weights:
             lp = lifted_problem(stage, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
-                                weight=weight, origin=start, scale_share=scale_share)
+                                weight=weight, origin=start, scale_share=scale_share, movement_weight=moving)
             if lp is None:
                 return None
             settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3,
@@ -257,7 +275,8 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
                           seconds=record["seconds"] + res.seconds,
                           linear_solver=resolve_solver(settings.solver, lp.zr0.size, steady=True))
             record["rounds"].append({"weight": weight, "on_surface": stage is surface_prob,
-                                     "iterations": res.iterations, "tau": float(res.x[-1])})
+                                     "movement_weight": float(moving), "iterations": res.iterations,
+                                     "tau": float(res.x[-1])})
             z = lp.full(res.x)
             if res.x[-1] <= TAU_DONE * tol:
                 record["on_surface"] = stage is surface_prob

@@ -10,6 +10,7 @@ Blocks (each returns ``r (k,)`` and the Jacobian's triplets ``rows, cols, vals``
 :func:`assemble`):
 
 * closeness ``w_s h_i``;
+* movement ``w (x_i - anchor_i)`` (:func:`movement`), how far each node has moved from given positions;
 * length ``w_L (|x_b - x_a| - t_{c(s)})``;
 * node angle ``w_a (theta - clip(theta, lo, hi))`` for the angle ``theta`` (radians) between each pair of struts
   at a 3-strut node, zero inside the envelope ``[lo, hi]`` (a hinge);
@@ -27,8 +28,8 @@ import scipy.sparse as sp
 from .envelope import length_curvature as env_length_curvature
 from .metrics import node_struts
 
-__all__ = ["Terms", "positions", "closeness", "length", "length_curvature", "angle", "angle_values", "angle_triples",
-           "turn", "turn_values", "assemble"]
+__all__ = ["Terms", "positions", "closeness", "movement", "length", "length_curvature", "angle", "angle_values",
+           "angle_triples", "turn", "turn_values", "assemble"]
 
 
 def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
@@ -115,6 +116,16 @@ def closeness(t: Terms, uvh: np.ndarray) -> tuple[np.ndarray, ...]:
     n = t.n
     r = t.w_close * uvh[:, 2]
     return r, np.arange(n), 3 * np.arange(n) + 2, np.full(n, t.w_close)
+
+
+def movement(x: np.ndarray, dx: np.ndarray, anchor: np.ndarray, weight: float) -> tuple[np.ndarray, ...]:
+    """``weight (x_i - anchor_i)`` for every node, its three coordinates in turn: (3n,) and its Jacobian over the
+    nodes' (u, v, h). ``x``, ``anchor`` (n, 3); ``dx`` (n, 3, 3) from :func:`positions`."""
+    n = x.shape[0]
+    r = weight * (x - anchor).ravel()
+    rows = np.repeat(np.arange(3 * n), 3)
+    cols = np.repeat(_node_cols(np.arange(n)), 3, axis=0).ravel()
+    return r, rows, cols, weight * dx.ravel()
 
 
 def length(t: Terms, x: np.ndarray, dx: np.ndarray, targets: np.ndarray, assignment: np.ndarray
