@@ -64,6 +64,12 @@ SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, 
 # 5 % at 1.8e-9 / 5.4e-9 / 1.2e-10 / 1.85 mm (docs/rationalize.md, session 16). Not the first share: on hex
 # 50 x 97 K = 3 1 % met the surface (4.6e-9 mm) and 5 % left 1.38 mm; the path, not the end, feels the bound
 WIDE_SCALE_SHARE = 0.05
+# the last barrier weight of a round on the surface, (this * band)^2, against (1e-4 band)^2 off it (which drives
+# tau to round-off for the tightening after it): on the surface the pass ends once tau <= TAU_DONE tol, and a
+# round weighing the movement has a cost of its own (~1 mm^2), settled to 0.2 % at this gap. Hex 70 x 70 K = 3
+# with the movement 38 iterations against 50 at 1e-4 (the movement's cost 1.285 against 1.282 mm^2), thesis
+# K = 3 / 4 49 / 47 against 54 / 52, the same movement and errors to 3 digits (docs/rationalize.md, session 20)
+_SURFACE_MU_SHARE = 1e-2
 _TURN_ROOM = 0.02  # a corner's turn sine may fall this far below its start where that is below 0
 _TURN_OFF = 2.0  # solve_terms.turn with turn_min above every sine is 2 - sine with its Jacobian everywhere
 
@@ -264,7 +270,8 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
                                 weight=weight, origin=start, scale_share=scale_share, movement_weight=moving)
             if lp is None:
                 return None
-            settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(1e-4 * lp.band) ** 2, tol=1e-3,
+            mu_share = _SURFACE_MU_SHARE if stage is surface_prob else 1e-4
+            settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(mu_share * lp.band) ** 2, tol=1e-3,
                                   solver="cholesky")
             res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper,
                                  settings=settings, curvature=lp.curvature, values=lp.values, callback=step)
