@@ -228,8 +228,9 @@ _ON_SURFACE = 1e-9
 # the start's lengths nearly fit its targets (_fits_nearly: rms misfit at most _MOVEMENT_FIT of the mean strut).
 # Without it the round moved relaxed frames' nodes 6-18 mm (the thesis case 18.2 mm on 51 mm struts); with it
 # 0.001-0.6 mm. From raw grids, where every node must move, it crawled (10^5 nodes: 287 iterations against 25).
-# _MOVEMENT = 1 / 3 / 10: the 10^5-node cached relaxation 39 / 37 / 34 iterations (29 without), vault hex 20 x 80
-# 103 / 79 / 61 (37), thesis hex 70 x 70 58 / 43 / 50 (32); docs/rationalize.md, session 20
+# _MOVEMENT = 1 / 3 / 10, with the round's barrier run down to (1e-4 band)^2: the 10^5-node cached relaxation
+# 39 / 37 / 34 iterations (29 without), vault hex 20 x 80 103 / 79 / 61 (37), thesis hex 70 x 70 58 / 43 / 50
+# (32); stopped at solve_lifted._SURFACE_MU_SHARE now, 13, 55 and 38 at 10; docs/rationalize.md, session 20
 _MOVEMENT = 10.0
 _MOVEMENT_FIT = 0.02
 _LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)

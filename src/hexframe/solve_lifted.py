@@ -247,8 +247,9 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
 
     ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
     near the start's positions; where it misses, a round on the surface without it follows, from ``z0`` too
-    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). docs/rationalize.md,
-    session 20.
+    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). The rounds on the surface
+    stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at ``(1e-4 * band)^2``.
+    docs/rationalize.md, session 20.
 
     Returns the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record: iterations and
     seconds over every round, and the last round's reason, band, tau, the scale's share and bounds and linear
