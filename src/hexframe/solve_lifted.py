@@ -64,11 +64,13 @@ SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, 
 # 5 % at 1.8e-9 / 5.4e-9 / 1.2e-10 / 1.85 mm (docs/rationalize.md, session 16). Not the first share: on hex
 # 50 x 97 K = 3 1 % met the surface (4.6e-9 mm) and 5 % left 1.38 mm; the path, not the end, feels the bound
 WIDE_SCALE_SHARE = 0.05
-# the last barrier weight of a round on the surface, (this * band)^2, against (1e-4 band)^2 off it (which drives
-# tau to round-off for the tightening after it): on the surface the pass ends once tau <= TAU_DONE tol, and a
-# round weighing the movement has a cost of its own (~1 mm^2), settled to 0.2 % at this gap. Hex 70 x 70 K = 3
-# with the movement 38 iterations against 50 at 1e-4 (the movement's cost 1.285 against 1.282 mm^2), thesis
-# K = 3 / 4 49 / 47 against 54 / 52, the same movement and errors to 3 digits (docs/rationalize.md, session 20)
+# the last barrier weight of a round off the surface, (this * band)^2: it drives tau to round-off for the
+# tightening after the pass
+_LIFTED_MU_SHARE = 1e-4
+# the same for a round on the surface: there the pass ends once tau <= TAU_DONE tol, and a round weighing the
+# movement has a cost of its own (~1 mm^2), settled to 0.2 % at this gap. Hex 70 x 70 K = 3 with the movement 38
+# iterations against 50 at 1e-4 (the movement's cost 1.285 against 1.282 mm^2), thesis K = 3 / 4 49 / 47
+# against 54 / 52, the same movement and errors to 3 digits (docs/rationalize.md, session 20)
 _SURFACE_MU_SHARE = 1e-2
 _TURN_ROOM = 0.02  # a corner's turn sine may fall this far below its start where that is below 0
 _TURN_OFF = 2.0  # solve_terms.turn with turn_min above every sine is 2 - sine with its Jacobian everywhere
@@ -248,7 +250,7 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
     near the start's positions; where it misses, a round on the surface without it follows, from ``z0`` too
     (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). The rounds on the surface
-    stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at ``(1e-4 * band)^2``.
+    stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at ``(_LIFTED_MU_SHARE * band)^2``.
     docs/rationalize.md, session 20.
 
     Returns the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record: iterations and
@@ -271,7 +273,7 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
                                 weight=weight, origin=start, scale_share=scale_share, movement_weight=moving)
             if lp is None:
                 return None
-            mu_share = _SURFACE_MU_SHARE if stage is surface_prob else 1e-4
+            mu_share = _SURFACE_MU_SHARE if stage is surface_prob else _LIFTED_MU_SHARE
             settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(mu_share * lp.band) ** 2, tol=1e-3,
                                   solver="cholesky")
             res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper,
