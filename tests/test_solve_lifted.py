@@ -9,7 +9,8 @@ import hexframe as hf
 from hexframe import metrics
 from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
-from hexframe.solve_lifted import SCALE_SHARE, TAU_DONE, lifted_pass, lifted_problem
+from hexframe.solve_lifted import (MOVING_BAND_SHARE, MOVING_TAU_DONE, SCALE_SHARE, TAU_DONE, lifted_pass,
+                                   lifted_problem)
 
 solve = importlib.import_module("hexframe.solve")
 ANGLES = (60.0, 165.0)
@@ -125,7 +126,8 @@ def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypa
     """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3 slide: its lengths nearly fit their
     targets, so the round on the surface also weighs the nodes' movement. It meets the bands there with the
     nodes moved less than a fifth as far as without the term (measured: 2.6 mm against 33.5 mm on ~120 mm
-    struts), every strut within its band."""
+    struts), every strut within its band, which is narrower than the plain rounds' so that each class spans at
+    most 0.95 tol: as many variations at tol as targets, though the lengths use their band."""
     f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
     clus = solve._initial_clustering(metrics.strut_lengths(f), 3, 0.1, "kmeans", None)
     assert solve._fits_nearly(metrics.strut_lengths(f), clus)
@@ -133,6 +135,10 @@ def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypa
     assert rec["on_surface"] and len(rec["rounds"]) == 1
     assert rec["rounds"][0]["movement_weight"] == pytest.approx(np.sqrt(solve._MOVEMENT / f.n_nodes))
     assert err.max() <= rec["band"] + max(rec["tau"], 0.0) + 1e-9 and rec["band"] + rec["tau"] <= 0.1
+    assert rec["band"] == pytest.approx(MOVING_BAND_SHARE * 0.1) and rec["tau"] <= MOVING_TAU_DONE * 0.1
+    lengths = metrics.strut_lengths(g)
+    spans = [np.ptp(lengths[clus.assignment == j]) for j in range(clus.k)]
+    assert max(spans) <= 0.95 * 0.1 and metrics.variations(lengths, 0.1) <= clus.k
     assert thesis.closest_point(g.nodes)[2].max() < 1e-9 and metrics.quality(g, thesis, ANGLES)["ok"]
     monkeypatch.setattr(solve, "_MOVEMENT", 0.0)
     g_far, _, rec_far = _lifted(f, thesis, 3, "slide")
@@ -152,7 +158,7 @@ def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_without
     z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
     z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=6.0, **kw)
     first, *after = rec["rounds"]
-    assert first["movement_weight"] == 6.0 and first["on_surface"] and first["tau"] > TAU_DONE * 0.1
+    assert first["movement_weight"] == 6.0 and first["on_surface"] and first["tau"] > MOVING_TAU_DONE * 0.1
     assert after == rec_plain["rounds"] and len(after) == 1 and rec["on_surface"]
     assert np.array_equal(z_end, z_plain)
 

@@ -228,10 +228,12 @@ _ON_SURFACE = 1e-9
 # the start's lengths nearly fit its targets (_fits_nearly: rms misfit at most _MOVEMENT_FIT of the mean strut).
 # Without it the round moved relaxed frames' nodes 6-18 mm (the thesis case 18.2 mm on 51 mm struts); with it
 # 0.001-0.6 mm. From raw grids, where every node must move, it crawled (10^5 nodes: 287 iterations against 25).
-# _MOVEMENT = 1 / 3 / 10, with the round's barrier run down to (1e-4 band)^2: the 10^5-node cached relaxation
-# 39 / 37 / 34 iterations (29 without), vault hex 20 x 80 103 / 79 / 61 (37), thesis hex 70 x 70 58 / 43 / 50
-# (32); stopped at solve_lifted._SURFACE_MU_SHARE now, 13, 55 and 38 at 10; docs/rationalize.md, session 20
-_MOVEMENT = 10.0
+# With the round's band narrowed to keep each class within tol (solve_lifted.MOVING_BAND_SHARE) _MOVEMENT = 10
+# missed its end on hex 10 x 10 K = 3 and the vault 20 x 80 (the round without it then moved them 33 / 61 mm);
+# 3 met it everywhere measured: the 10^5-node cached relaxation 18 iterations (13 at 10 with the band at
+# tol / 2, 2K variations on smaller frames), vault 77 (55), thesis hex 70 x 70 45 (38); docs/rationalize.md,
+# sessions 20 and 21
+_MOVEMENT = 3.0
 _MOVEMENT_FIT = 0.02
 _LIFTED_ITER = 400  # interior-point iterations at most per round of the interior-point pass (hex 50 x 97: 65, 28)
 # nodes from which a free frame inside the envelope starts with the interior-point pass: on held-scale

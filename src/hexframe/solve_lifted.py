@@ -58,6 +58,13 @@ BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau an
 # against 151 at 1e3 (heavier weights cost more: 1e4 271)
 TAU_WEIGHTS = (1e2, 1e3, 1e4)
 TAU_DONE = 0.25  # a round is enough once tau is at most this share of tol (band + tau <= 0.75 tol)
+# a round weighing the nodes' movement leaves the lengths spread over their band (and tau), so a class could span
+# up to 1.5 tol: two variations at tol for one target. Its band and its end keep band + tau <= 0.475 tol, a class
+# within 0.95 tol. The movement's weight (solve._MOVEMENT) sets where tau ends: at 10 it missed 0.125 tol on hex
+# 10 x 10 K = 3 (0.17 tol) and the vault 20 x 80 (0.21 tol at band 0.4); at 3 it ends at 0.007-0.077 tol
+# (docs/rationalize.md, session 21)
+MOVING_BAND_SHARE = 0.35
+MOVING_TAU_DONE = 0.125
 SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, a share of its start
 # the share of a second pass where the first leaves nodes far off the surface (hexframe.solve): within 1 % the
 # pass left thesis hex 20 x 40 K = 2, 30 x 60 K = 3, 40 x 80 K = 3 / 2 at 4.35 / 3.86 / 4.05 / 4.56 mm, within
@@ -136,7 +143,7 @@ class LiftedProblem:
 def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, tol: float,
                    angles: tuple[float, float], hold_scale: bool, weight: float = TAU_WEIGHTS[0],
                    origin: np.ndarray | None = None, scale_share: float = SCALE_SHARE,
-                   movement_weight: float = 0.0) -> LiftedProblem | None:
+                   movement_weight: float = 0.0, band_share: float = BAND_SHARE) -> LiftedProblem | None:
     """The pass's problem from ``z0`` (see the module's docstring).
 
     Parameters
@@ -153,6 +160,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
         first round; later rounds start elsewhere but keep its bounds)
     movement_weight : w_m >= 0 (dimensionless); above 0 the objective also has ``1/2 w_m^2 sum |x - x_o|^2``,
         every node's movement from its position ``x_o`` at ``origin``
+    band_share : the band, a share of ``tol``
 
     Returns
     -------
@@ -163,7 +171,7 @@ def lifted_problem(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *
     nf = prob.free_idx.size
     tcol = 3 * n + k  # tau's index in the full vector, mapped to the last column
     colmap = np.append(prob.colmap, nf)
-    band = BAND_SHARE * tol
+    band = band_share * tol
     uvh0, tg0 = prob.split(z0)
     x0 = positions(prob.surface, uvh0, derivatives=False)[0]
     lo_a, hi_a = np.radians(angles[0]), np.radians(angles[1])
@@ -249,9 +257,11 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
 
     ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
     near the start's positions; where it misses, a round on the surface without it follows, from ``z0`` too
-    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). The rounds on the surface
-    stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at ``(_LIFTED_MU_SHARE * band)^2``.
-    docs/rationalize.md, session 20.
+    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). That round's band is
+    ``MOVING_BAND_SHARE * tol`` and it is enough once tau is at most ``MOVING_TAU_DONE * tol``, so that each
+    class spans at most 0.95 tol (its lengths use the band: one variation at tol per target). The rounds on the
+    surface stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at
+    ``(_LIFTED_MU_SHARE * band)^2``. docs/rationalize.md, sessions 20 and 21.
 
     Returns the full vector ``[u, v, h per node, targets]`` (3n + K,) at its end and a record: iterations and
     seconds over every round, and the last round's reason, band, tau, the scale's share and bounds and linear
@@ -260,17 +270,19 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     None when the start is not strictly inside the node-angle envelope."""
     record = {"iterations": 0, "seconds": 0.0, "rounds": [], "on_surface": False}
     step = None if callback is None else (lambda it, cost: callback(record["iterations"] + it, cost))
-    legs = [(prob, z0, TAU_WEIGHTS, 0.0)]
+    plain = (BAND_SHARE, TAU_DONE)
+    legs = [(prob, z0, TAU_WEIGHTS, 0.0, plain)]
     if surface_prob is not None:
         zs = z0.copy()
         zs[2:3 * prob.n:3] = 0.0
-        legs[:0] = [(surface_prob, zs, TAU_WEIGHTS[:1], moving)
-                    for moving in ((surface_movement, 0.0) if surface_movement > 0.0 else (0.0,))]
-    for stage, z, weights, moving in legs:
+        moving = [(surface_movement, (MOVING_BAND_SHARE, MOVING_TAU_DONE))] if surface_movement > 0.0 else []
+        legs[:0] = [(surface_prob, zs, TAU_WEIGHTS[:1], w_m, shares) for w_m, shares in moving + [(0.0, plain)]]
+    for stage, z, weights, moving, (band_share, tau_done) in legs:
         start = z
         for weight in weights:
             lp = lifted_problem(stage, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
-                                weight=weight, origin=start, scale_share=scale_share, movement_weight=moving)
+                                weight=weight, origin=start, scale_share=scale_share, movement_weight=moving,
+                                band_share=band_share)
             if lp is None:
                 return None
             mu_share = _SURFACE_MU_SHARE if stage is surface_prob else _LIFTED_MU_SHARE
@@ -288,7 +300,7 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
                                      "movement_weight": float(moving), "iterations": res.iterations,
                                      "tau": float(res.x[-1])})
             z = lp.full(res.x)
-            if res.x[-1] <= TAU_DONE * tol:
+            if res.x[-1] <= tau_done * tol:
                 record["on_surface"] = stage is surface_prob
                 return z, record
     return z, record
