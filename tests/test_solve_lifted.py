@@ -9,8 +9,7 @@ import hexframe as hf
 from hexframe import metrics
 from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
-from hexframe.solve_lifted import (MOVING_BAND_SHARE, MOVING_TAU_DONE, SCALE_SHARE, TAU_DONE, lifted_pass,
-                                   lifted_problem)
+from hexframe.solve_lifted import MOVING_BAND_SHARE, MOVING_TAU_DONE, SCALE_SHARE, TAU_DONE, lifted_pass, lifted_problem
 
 solve = importlib.import_module("hexframe.solve")
 ANGLES = (60.0, 165.0)
