@@ -770,7 +770,8 @@ def rationalize(
         otherwise (no fold, or after the convex pass) from a start (the input or its relaxation) strictly inside
         the envelope is followed, if another pass is allowed, by an interior-point pass from that start
         (:mod:`hexframe.solve_lifted`: every strut within half of ``tol`` of its target plus a shared excess
-        driven to 0, every node angle inside ``angles`` and every cell corner's turn as constraints, the sum of
+        driven to 0 — 0.35 ``tol`` in a round that weighs the nodes' movement, so that each class spans at most
+        0.95 ``tol`` —, every node angle inside ``angles`` and every cell corner's turn as constraints, the sum of
         squared offsets from the surface minimised; with a free boundary the free targets' strut-weighted mean
         stays within 1 % of its start). Its report is ``report["interior_point_pass"]`` (None if none ran) and
         the pass's record in ``report["stages"]`` when it is the best; a feasible interior-point pass is
