@@ -124,7 +124,7 @@ def test_lifted_pass_from_the_surface_stays_on_it_where_the_bands_allow(thesis):
 def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypatch):
     """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3 slide: its lengths nearly fit their
     targets, so the round on the surface also weighs the nodes' movement. It meets the bands there with the
-    nodes moved less than a fifth as far as without the term (measured: 2.6 mm against 33.5 mm on ~120 mm
+    nodes moved less than a fifth as far as without the term (measured: 2.7 mm against 33.5 mm on ~120 mm
     struts), every strut within its band, which is narrower than the plain rounds' so that each class spans at
     most 0.95 tol: as many variations at tol as targets, though the lengths use their band."""
     f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
@@ -147,7 +147,7 @@ def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypa
 
 
 def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_without_it(thesis):
-    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.21 as _lifted would
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.11 as _lifted would
     weigh it): that round ends with tau far above its goal, and a round on the surface without the term follows
     from the start, with the same bits as the pass without the term."""
     f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
