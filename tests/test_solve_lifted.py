@@ -9,7 +9,15 @@ import hexframe as hf
 from hexframe import metrics
 from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
-from hexframe.solve_lifted import MOVING_BAND_SHARE, MOVING_TAU_DONE, SCALE_SHARE, TAU_DONE, lifted_pass, lifted_problem
+from hexframe.solve_lifted import (
+    MOVEMENT_RETRY,
+    MOVING_BAND_SHARE,
+    MOVING_TAU_DONE,
+    SCALE_SHARE,
+    TAU_DONE,
+    lifted_pass,
+    lifted_problem,
+)
 
 solve = importlib.import_module("hexframe.solve")
 ANGLES = (60.0, 165.0)
@@ -146,18 +154,49 @@ def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypa
     assert moved < 0.2 * np.linalg.norm(g_far.nodes - f.nodes, axis=1).mean()
 
 
-def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_without_it(thesis):
-    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.11 as _lifted would
-    weigh it): that round ends with tau far above its goal, and a round on the surface without the term follows
-    from the start, with the same bits as the pass without the term."""
+def _relaxed_10x10(thesis):
+    """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3: the pass's inputs and the surface's
+    problem."""
     f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
     clus, prob, terms, z = _setup(f, thesis, 3, "slide")
     on = solve._Problem(f, thesis, clus.k, "slide", np.zeros(clus.k, dtype=bool), True)
     kw = {"tol": 0.1, "angles": ANGLES, "max_iter": 400, "hold_scale": False, "surface_prob": on}
+    return f, clus, prob, terms, z, kw
+
+
+def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_its_end_more_lightly(thesis):
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.21 (against 0.11 as _lifted would weigh it):
+    that round ends with tau above its goal (measured 0.017 mm in 37 iterations), so it runs again from its end
+    with the weight squared times MOVEMENT_RETRY, which meets the goal on the surface (0.0018 mm in 12) with the
+    nodes still near the start (2.7 mm on average against 33.5 mm without the term)."""
+    f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
+    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.21, **kw)
+    first, retry = rec["rounds"]
+    assert first["on_surface"] and first["movement_weight"] == 0.21 and first["tau"] > MOVING_TAU_DONE * 0.1
+    assert retry["on_surface"] and retry["movement_weight"] == pytest.approx(0.21 * np.sqrt(MOVEMENT_RETRY))
+    assert rec["on_surface"] and retry["tau"] <= MOVING_TAU_DONE * 0.1
+    uvh, tg = prob.split(z_end)
+    g = f.with_nodes(thesis.evaluate(uvh[:, 0], uvh[:, 1]), uvh[:, :2])
+    lengths = metrics.strut_lengths(g)
+    assert np.abs(lengths - tg[clus.assignment]).max() <= (MOVING_BAND_SHARE + MOVING_TAU_DONE) * 0.1
+    assert metrics.variations(lengths, 0.1) <= clus.k and metrics.quality(g, thesis, ANGLES)["ok"]
+    uvh_p = prob.split(lifted_pass(prob, terms, z, clus.assignment, **kw)[0])[0]  # without the term
+    moved = np.linalg.norm(g.nodes - f.nodes, axis=1).mean()
+    far = np.linalg.norm(thesis.evaluate(uvh_p[:, 0], uvh_p[:, 1]) - f.nodes, axis=1).mean()
+    assert moved < 0.2 * far
+
+
+def test_a_surface_round_that_misses_with_the_movement_term_twice_is_run_again_without_it(thesis):
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.11 as _lifted would
+    weigh it): that round and its lighter retry end with tau far above their goal, and a round on the surface
+    without the term follows from the start, with the same bits as the pass without the term."""
+    f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
     z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
     z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=6.0, **kw)
-    first, *after = rec["rounds"]
+    first, retry, *after = rec["rounds"]
     assert first["movement_weight"] == 6.0 and first["on_surface"] and first["tau"] > MOVING_TAU_DONE * 0.1
+    assert retry["movement_weight"] == pytest.approx(6.0 * np.sqrt(MOVEMENT_RETRY))
+    assert retry["tau"] > MOVING_TAU_DONE * 0.1
     assert after == rec_plain["rounds"] and len(after) == 1 and rec["on_surface"]
     assert np.array_equal(z_end, z_plain)
 

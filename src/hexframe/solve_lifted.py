@@ -48,7 +48,8 @@ from .solve_terms import (
 
 __all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "corner_turns", "corner_turn_values", "corner_limit",
            "target_mean", "scale_is_bounded", "scale_bounds",
-           "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE", "WIDE_SCALE_SHARE"]
+           "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE", "WIDE_SCALE_SHARE", "MOVING_BAND_SHARE", "MOVING_TAU_DONE",
+           "MOVEMENT_RETRY"]
 
 BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau and for the tightening after it
 # w, the band excess's weight against the nodes' offsets (both surface units), round by round: each round starts
@@ -65,6 +66,11 @@ TAU_DONE = 0.25  # a round is enough once tau is at most this share of tol (band
 # (docs/rationalize.md, session 21)
 MOVING_BAND_SHARE = 0.35
 MOVING_TAU_DONE = 0.125
+# a round weighing the movement that misses its end runs once more from where it ended, w_m^2 times this (the
+# movement still from the pass's start): from a vault 25 x 75 slide relaxation, K = 2 / 3 / 4, 94 / 69 / 66
+# iterations against 99 / 74 / 80 for the round without the term from the start, the nodes moved 21.8 / 6.1 /
+# 4.3 mm against 56.7 / 40.8 / 53.7 (docs/rationalize.md, session 21)
+MOVEMENT_RETRY = 0.1
 SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, a share of its start
 # the share of a second pass where the first leaves nodes far off the surface (hexframe.solve): within 1 % the
 # pass left thesis hex 20 x 40 K = 2, 30 x 60 K = 3, 40 x 80 K = 3 / 2 at 4.35 / 3.86 / 4.05 / 4.56 mm, within
@@ -256,9 +262,11 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     0.49 off it, against 0.006 from ``z0``.) docs/rationalize.md, session 19.
 
     ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
-    near the start's positions; where it misses, a round on the surface without it follows, from ``z0`` too
-    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames). That round's band is
-    ``MOVING_BAND_SHARE * tol`` and it is enough once tau is at most ``MOVING_TAU_DONE * tol``, so that each
+    near the start's positions; where it misses, it runs once more from its end with ``MOVEMENT_RETRY`` times
+    the weight squared (the movement still from the start), and where that misses too a round on the surface
+    without the term follows, from ``z0`` (the term costs tau where the nodes must move far: K = 2 on small
+    relaxed frames, the vault's slide relaxations). Those rounds' band is
+    ``MOVING_BAND_SHARE * tol`` and each is enough once tau is at most ``MOVING_TAU_DONE * tol``, so that each
     class spans at most 0.95 tol (its lengths use the band: one variation at tol per target). The rounds on the
     surface stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at
     ``(_LIFTED_MU_SHARE * band)^2``. docs/rationalize.md, sessions 20 and 21.
@@ -269,21 +277,28 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     movement weight, iterations and tau at its end; ``on_surface``, whether the result is a surface round's.
     None when the start is not strictly inside the node-angle envelope."""
     record = {"iterations": 0, "seconds": 0.0, "rounds": [], "on_surface": False}
+    end = zs = None  # the last round's end; the start on the surface
     step = None if callback is None else (lambda it, cost: callback(record["iterations"] + it, cost))
     plain = (BAND_SHARE, TAU_DONE)
     legs = [(prob, z0, TAU_WEIGHTS, 0.0, plain)]
     if surface_prob is not None:
         zs = z0.copy()
         zs[2:3 * prob.n:3] = 0.0
-        moving = [(surface_movement, (MOVING_BAND_SHARE, MOVING_TAU_DONE))] if surface_movement > 0.0 else []
-        legs[:0] = [(surface_prob, zs, TAU_WEIGHTS[:1], w_m, shares) for w_m, shares in moving + [(0.0, plain)]]
+        narrow = (MOVING_BAND_SHARE, MOVING_TAU_DONE)
+        # the retry starts where the first round ended (None), the round without the term from the start again
+        moving = [(zs, surface_movement, narrow), (None, surface_movement * np.sqrt(MOVEMENT_RETRY), narrow)
+                  ] if surface_movement > 0.0 else []
+        legs[:0] = [(surface_prob, z, TAU_WEIGHTS[:1], w_m, shares) for z, w_m, shares in moving + [(zs, 0.0, plain)]]
     for stage, z, weights, moving, (band_share, tau_done) in legs:
-        start = z
+        start = zs if stage is surface_prob else z  # what the movement, corner turns and scale are measured from
+        retry, z = z is None, end if z is None else z
         for weight in weights:
             lp = lifted_problem(stage, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
                                 weight=weight, origin=start, scale_share=scale_share, movement_weight=moving,
                                 band_share=band_share)
-            if lp is None:
+            if lp is None:  # the start is outside the envelope (a retry's, the last round's end: on to the next)
+                if retry:
+                    break
                 return None
             mu_share = _SURFACE_MU_SHARE if stage is surface_prob else _LIFTED_MU_SHARE
             settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(mu_share * lp.band) ** 2, tol=1e-3,
@@ -299,7 +314,7 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
             record["rounds"].append({"weight": weight, "on_surface": stage is surface_prob,
                                      "movement_weight": float(moving), "iterations": res.iterations,
                                      "tau": float(res.x[-1])})
-            z = lp.full(res.x)
+            z = end = lp.full(res.x)
             if res.x[-1] <= tau_done * tol:
                 record["on_surface"] = stage is surface_prob
                 return z, record
