@@ -11,6 +11,7 @@ from hexframe import solve_terms as st
 from hexframe.optim import check_jacobian
 from hexframe.solve_lifted import (
     MOVEMENT_RETRY,
+    MOVEMENT_RETRY_WITHIN,
     MOVING_BAND_SHARE,
     MOVING_TAU_DONE,
     SCALE_SHARE,
@@ -20,6 +21,7 @@ from hexframe.solve_lifted import (
 )
 
 solve = importlib.import_module("hexframe.solve")
+solve_lifted = importlib.import_module("hexframe.solve_lifted")
 ANGLES = (60.0, 165.0)
 
 
@@ -186,17 +188,30 @@ def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_it
     assert moved < 0.2 * far
 
 
-def test_a_surface_round_that_misses_with_the_movement_term_twice_is_run_again_without_it(thesis):
+def test_a_surface_round_whose_retry_misses_too_is_run_again_without_it(thesis, monkeypatch):
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.21 and its retry as heavily (MOVEMENT_RETRY 1):
+    the retry ends where the first round did, above the goal (measured 0.0173 mm both), and a round on the
+    surface without the term follows from the start, with the same bits as the pass without the term."""
+    f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
+    z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
+    monkeypatch.setattr(solve_lifted, "MOVEMENT_RETRY", 1.0)
+    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.21, **kw)
+    first, retry, *after = rec["rounds"]
+    assert first["movement_weight"] == retry["movement_weight"] == 0.21
+    assert min(first["tau"], retry["tau"]) > MOVING_TAU_DONE * 0.1
+    assert after == rec_plain["rounds"] and len(after) == 1 and rec["on_surface"]
+    assert np.array_equal(z_end, z_plain)
+
+
+def test_a_surface_round_that_misses_far_with_the_movement_term_is_run_again_without_it(thesis):
     """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.11 as _lifted would
-    weigh it): that round and its lighter retry end with tau far above their goal, and a round on the surface
+    weigh it): that round ends with tau above tol (measured 0.98 mm), so no retry runs; a round on the surface
     without the term follows from the start, with the same bits as the pass without the term."""
     f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
     z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
     z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=6.0, **kw)
-    first, retry, *after = rec["rounds"]
-    assert first["movement_weight"] == 6.0 and first["on_surface"] and first["tau"] > MOVING_TAU_DONE * 0.1
-    assert retry["movement_weight"] == pytest.approx(6.0 * np.sqrt(MOVEMENT_RETRY))
-    assert retry["tau"] > MOVING_TAU_DONE * 0.1
+    first, *after = rec["rounds"]
+    assert first["movement_weight"] == 6.0 and first["on_surface"] and first["tau"] > MOVEMENT_RETRY_WITHIN * 0.1
     assert after == rec_plain["rounds"] and len(after) == 1 and rec["on_surface"]
     assert np.array_equal(z_end, z_plain)
 

@@ -49,7 +49,7 @@ from .solve_terms import (
 __all__ = ["LiftedProblem", "lifted_problem", "lifted_pass", "corner_turns", "corner_turn_values", "corner_limit",
            "target_mean", "scale_is_bounded", "scale_bounds",
            "BAND_SHARE", "TAU_WEIGHTS", "SCALE_SHARE", "WIDE_SCALE_SHARE", "MOVING_BAND_SHARE", "MOVING_TAU_DONE",
-           "MOVEMENT_RETRY"]
+           "MOVEMENT_RETRY", "MOVEMENT_RETRY_WITHIN"]
 
 BAND_SHARE = 0.5  # the pass's band, a share of tol: the rest is room for tau and for the tightening after it
 # w, the band excess's weight against the nodes' offsets (both surface units), round by round: each round starts
@@ -71,6 +71,9 @@ MOVING_TAU_DONE = 0.125
 # iterations against 99 / 74 / 80 for the round without the term from the start, the nodes moved 21.8 / 6.1 /
 # 4.3 mm against 56.7 / 40.8 / 53.7 (docs/rationalize.md, session 21)
 MOVEMENT_RETRY = 0.1
+# ... where the missed round's tau is at most this share of tol: further off the bands do not fit on the surface
+# (hypar hex 30 x 60 K = 3: tau 8.4 tol, the retry 5.4 tol in 135 iterations, the round without the term 4.7)
+MOVEMENT_RETRY_WITHIN = 1.0
 SCALE_SHARE = 0.01  # free targets: how far their strut-weighted mean may move, a share of its start
 # the share of a second pass where the first leaves nodes far off the surface (hexframe.solve): within 1 % the
 # pass left thesis hex 20 x 40 K = 2, 30 x 60 K = 3, 40 x 80 K = 3 / 2 at 4.35 / 3.86 / 4.05 / 4.56 mm, within
@@ -262,8 +265,9 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     0.49 off it, against 0.006 from ``z0``.) docs/rationalize.md, session 19.
 
     ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
-    near the start's positions; where it misses, it runs once more from its end with ``MOVEMENT_RETRY`` times
-    the weight squared (the movement still from the start), and where that misses too a round on the surface
+    near the start's positions; where it misses by at most ``MOVEMENT_RETRY_WITHIN * tol``, it runs once more
+    from its end with ``MOVEMENT_RETRY`` times the weight squared (the movement still from the start), and
+    where it misses otherwise or that misses too a round on the surface
     without the term follows, from ``z0`` (the term costs tau where the nodes must move far: K = 2 on small
     relaxed frames, the vault's slide relaxations). Those rounds' band is
     ``MOVING_BAND_SHARE * tol`` and each is enough once tau is at most ``MOVING_TAU_DONE * tol``, so that each
@@ -292,6 +296,8 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     for stage, z, weights, moving, (band_share, tau_done) in legs:
         start = zs if stage is surface_prob else z  # what the movement, corner turns and scale are measured from
         retry, z = z is None, end if z is None else z
+        if retry and record["tau"] > MOVEMENT_RETRY_WITHIN * tol:
+            continue
         for weight in weights:
             lp = lifted_problem(stage, terms, z, assignment, tol=tol, angles=angles, hold_scale=hold_scale,
                                 weight=weight, origin=start, scale_share=scale_share, movement_weight=moving,
