@@ -267,11 +267,11 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
     ``surface_movement``: that round's ``movement_weight`` (:func:`lifted_problem`), so that it keeps the nodes
     near the start's positions; where it misses by at most ``MOVEMENT_RETRY_WITHIN * tol``, it runs once more
     from its end with ``MOVEMENT_RETRY`` times the weight squared (the movement still from the start), and
-    where it misses otherwise or that misses too a round on the surface
-    without the term follows, from ``z0`` (the term costs tau where the nodes must move far: K = 2 on small
-    relaxed frames, the vault's slide relaxations). Those rounds' band is
-    ``MOVING_BAND_SHARE * tol`` and each is enough once tau is at most ``MOVING_TAU_DONE * tol``, so that each
-    class spans at most 0.95 tol (its lengths use the band: one variation at tol per target). The rounds on the
+    where it misses otherwise or that misses too a round on the surface without the term follows, from ``z0``
+    (the term costs tau where the nodes must move far: K = 2 on small relaxed frames, the vault's slide
+    relaxations). Those rounds' band is ``MOVING_BAND_SHARE * tol`` and each is enough once tau is at most
+    ``MOVING_TAU_DONE * tol``, so that each class spans at most 0.95 tol (its lengths use the band: one
+    variation at tol per target). The rounds on the
     surface stop their barrier at ``(_SURFACE_MU_SHARE * band)^2``, the lifted rounds at
     ``(_LIFTED_MU_SHARE * band)^2``. docs/rationalize.md, sessions 20 and 21.
 
