@@ -131,13 +131,19 @@ def test_lifted_pass_from_the_surface_stays_on_it_where_the_bands_allow(thesis):
     assert metrics.quality(g, thesis, ANGLES)["ok"]
 
 
-def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypatch):
+@pytest.fixture(scope="module")
+def relaxed_10x10(thesis):
+    """Hex 10 x 10 relaxed (slide, a degree inside the envelope): its lengths nearly fit three targets."""
+    return hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
+
+
+def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, relaxed_10x10, monkeypatch):
     """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3 slide: its lengths nearly fit their
     targets, so the round on the surface also weighs the nodes' movement. It meets the bands there with the
     nodes moved less than a fifth as far as without the term (measured: 2.7 mm against 33.5 mm on ~120 mm
     struts), every strut within its band, which is narrower than the plain rounds' so that each class spans at
     most 0.95 tol: as many variations at tol as targets, though the lengths use their band."""
-    f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
+    f = relaxed_10x10
     clus = solve._initial_clustering(metrics.strut_lengths(f), 3, 0.1, "kmeans", None)
     assert solve._fits_nearly(metrics.strut_lengths(f), clus)
     g, err, rec = _lifted(f, thesis, 3, "slide")
@@ -156,22 +162,22 @@ def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, monkeypa
     assert moved < 0.2 * np.linalg.norm(g_far.nodes - f.nodes, axis=1).mean()
 
 
-def _relaxed_10x10(thesis):
-    """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3: the pass's inputs and the surface's
-    problem."""
-    f = hf.relax(hf.tessellate(thesis, cells=(10, 10)), thesis, "equalize", "slide", angles=(61.0, 164.0)).frame
+def _surface_pass_inputs(f, thesis):
+    """The pass's inputs for ``f`` with K = 3 slide, and the surface's problem."""
     clus, prob, terms, z = _setup(f, thesis, 3, "slide")
     on = solve._Problem(f, thesis, clus.k, "slide", np.zeros(clus.k, dtype=bool), True)
     kw = {"tol": 0.1, "angles": ANGLES, "max_iter": 400, "hold_scale": False, "surface_prob": on}
-    return f, clus, prob, terms, z, kw
+    return clus, prob, terms, z, kw
 
 
-def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_its_end_more_lightly(thesis):
+def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_its_end_more_lightly(
+        thesis, relaxed_10x10):
     """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.21 (against 0.11 as _lifted would weigh it):
     that round ends with tau above its goal (measured 0.017 mm in 37 iterations), so it runs again from its end
     with the weight squared times MOVEMENT_RETRY, which meets the goal on the surface (0.0018 mm in 12) with the
     nodes still near the start (2.7 mm on average against 33.5 mm without the term)."""
-    f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
+    f = relaxed_10x10
+    clus, prob, terms, z, kw = _surface_pass_inputs(f, thesis)
     z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.21, **kw)
     first, retry = rec["rounds"]
     assert first["on_surface"] and first["movement_weight"] == 0.21 and first["tau"] > MOVING_TAU_DONE * 0.1
@@ -188,11 +194,12 @@ def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_it
     assert moved < 0.2 * far
 
 
-def test_a_surface_round_whose_retry_misses_too_is_run_again_without_it(thesis, monkeypatch):
+def test_a_surface_round_whose_retry_misses_too_is_run_again_without_it(thesis, relaxed_10x10, monkeypatch):
     """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.21 and its retry as heavily (MOVEMENT_RETRY 1):
     the retry ends where the first round did, above the goal (measured 0.0173 mm both), and a round on the
     surface without the term follows from the start, with the same bits as the pass without the term."""
-    f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
+    f = relaxed_10x10
+    clus, prob, terms, z, kw = _surface_pass_inputs(f, thesis)
     z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
     monkeypatch.setattr(solve_lifted, "MOVEMENT_RETRY", 1.0)
     z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.21, **kw)
@@ -203,11 +210,12 @@ def test_a_surface_round_whose_retry_misses_too_is_run_again_without_it(thesis, 
     assert np.array_equal(z_end, z_plain)
 
 
-def test_a_surface_round_that_misses_far_with_the_movement_term_is_run_again_without_it(thesis):
+def test_a_surface_round_that_misses_far_with_the_movement_term_is_run_again_without_it(thesis, relaxed_10x10):
     """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed far too heavily (6 against 0.11 as _lifted would
     weigh it): that round ends with tau above tol (measured 0.98 mm), so no retry runs; a round on the surface
     without the term follows from the start, with the same bits as the pass without the term."""
-    f, clus, prob, terms, z, kw = _relaxed_10x10(thesis)
+    f = relaxed_10x10
+    clus, prob, terms, z, kw = _surface_pass_inputs(f, thesis)
     z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
     z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=6.0, **kw)
     first, *after = rec["rounds"]
