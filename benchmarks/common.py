@@ -3,6 +3,9 @@
 A benchmark script prints one JSON object per line (use :func:`emit`): ``{"bench", "case", "value", "unit",
 "target", "reference", "ok"}``. ``run.py`` runs every ``bench_*.py`` in its own process (so peak memory is the
 script's own) and prints the table. Benchmarks never fail the build; they report.
+
+Importing this module tells glibc to keep freed memory (:func:`hexframe.allocator.keep_freed_memory`), as the
+command line does, so that every benchmark process measures the solvers as ``hexframe run`` runs them.
 """
 
 from __future__ import annotations
@@ -17,6 +20,10 @@ from typing import Any
 
 import numpy as np
 from scipy.interpolate import NdBSpline
+
+from hexframe.allocator import keep_freed_memory
+
+ALLOCATOR_TUNED = keep_freed_memory()
 
 
 def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:

@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from hexframe.allocator import keep_freed_memory
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -20,6 +22,9 @@ def main(argv: list[str]) -> int:
     only = argv[argv.index("--only") + 1] if "--only" in argv else ""
     scripts = sorted(p for p in HERE.glob("bench_*.py") if only in p.stem)
     print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}")
+    # common.py makes the same call in each benchmark's process; this one only says whether it takes here
+    print(f"allocator: glibc keeps freed memory, as hexframe run has it (hexframe.allocator.keep_freed_memory): "
+          f"{'yes' if keep_freed_memory() else 'no (not glibc)'}")
     rows, failed = [], []
     for script in scripts:
         cmd = [sys.executable, str(script)] + (["--quick"] if quick else [])

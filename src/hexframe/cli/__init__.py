@@ -2,6 +2,9 @@
 
 Exit status: 0 done and within tolerance; 1 done but the tolerance or the quality envelope was missed (outputs
 written, the miss flagged in them); 2 bad input or usage (a one-line message on stderr, nothing written).
+
+Before a command runs, glibc is told to keep freed memory (:func:`hexframe.allocator.keep_freed_memory`): the
+solvers' arrays then cost no page faults.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 import sys
 
 from .. import __version__
+from ..allocator import keep_freed_memory
 from ._common import UsageError, fail
 
 __all__ = ["main", "COMMANDS"]
@@ -44,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         from .report import main as sub
     else:
         return fail(f"unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}")
+    keep_freed_memory()
     try:
         return sub(rest)
     except UsageError as exc:
