@@ -272,7 +272,9 @@ class GramMatrix:
     2.8-3.2 ms against 4.9-5.7 ms with scipy's products, triangle extraction and diagonal shift. The
     rationalisation's interior-point pass at 1e5 nodes (hex 223 x 223, slide): 0.39 s a call against 1.36 s
     in one pair-order sum over gathered pair indices (cProfile of the whole run, 30 calls: 11.7 s against
-    40.7 s). Memory: one index array of the pair count (int32 above 2**22 pairs) and the pattern."""
+    40.7 s). Memory: one index array of the pair count (int32 above 2**22 pairs) and the pattern; below
+    GRAM_SPLIT_FROM pairs also the two entries of each pair (two intp arrays), so that an assembly is two gathers,
+    a product and a bincount (the thesis case: 0.95 ms against 1.44 ms a call, the same bits)."""
 
     def __init__(self, blocks: list[sp.spmatrix]):
         blocks = self.canonical(blocks)
@@ -293,6 +295,8 @@ class GramMatrix:
         index = np.intp if pairs <= 2**22 else np.int32  # intp scatters faster; int32 halves the memory
         cols = np.concatenate([b.indices for b in blocks]).astype(np.int64)
         self._target = np.empty(pairs, dtype=index)
+        # below GRAM_SPLIT_FROM pairs, each pair's two entries in the blocks' stacked data, for one gather each
+        flat = ([], []) if pairs < GRAM_SPLIT_FROM else None
         self._runs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (starts, entries, i, j)
         self._batch_list: list[tuple[int, int, int, int]] = []  # (run, first row, end row, first pair)
         at = 0
@@ -310,6 +314,11 @@ class GramMatrix:
                     end = at + e1.size
                     self._target[at:end] = np.searchsorted(self._keys, c2 * n + c1)
                     at = end
+                    if flat is not None:
+                        flat[0].append(e1)
+                        flat[1].append(e2)
+        self._flat = None if flat is None else tuple(
+            np.concatenate(f) if f else np.zeros(0, dtype=np.intp) for f in flat)
 
     @staticmethod
     def _batches(rows: int, per_row: int) -> list[tuple[int, int]]:
@@ -349,9 +358,10 @@ class GramMatrix:
                   for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
         data = np.concatenate(scaled)
         size = self._keys.size
-        if self._target.size < GRAM_SPLIT_FROM:
-            products = [self._products(data, run, lo, hi) for run, lo, hi, _ in self._batch_list]
-            return np.bincount(self._target, np.concatenate(products) if products else np.zeros(0), minlength=size)
+        if self._flat is not None:  # the products in the order _target lists them, as _products makes them
+            products = data[self._flat[0]]
+            products *= data[self._flat[1]]
+            return np.bincount(self._target, products, minlength=size)
 
         def part(batches):  # the sum over a run of batches, one bincount per batch (bounded temporaries)
             out = np.zeros(size)
