@@ -42,7 +42,8 @@ def test_kept_freed_memory_costs_no_page_faults_for_the_next_arrays():
 
 
 def test_bad_allocator_settings_are_refused():
-    for bad in ({"mmap_threshold_mb": -1}, {"trim_threshold_mb": 1.5}, {"top_pad_mb": True}):
+    for bad in ({"mmap_threshold_mb": -1}, {"trim_threshold_mb": 1.5}, {"top_pad_mb": True},
+                {"trim_threshold_mb": 2048}):
         with pytest.raises(SettingsError, match=next(iter(bad))):
             keep_freed_memory(**bad)
 
