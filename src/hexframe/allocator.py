@@ -2,10 +2,10 @@
 
 The solvers make and drop many large arrays per iteration (on the thesis case the Gram assembly's products alone
 are 1.5 MB). By default glibc hands memory freed at the top of its heap back to the system once more than its
-trim threshold is free, and it maps large blocks afresh. Each
-such array is then paid for again in page faults, with the kernel zeroing every page. A thesis-case relaxation
-(``relax(..., "equalize", "slide")``) took 40,000-47,000 page faults, 0.10-0.12 s of system time in runs of
-1.17-1.22 s; with these settings it took none, in 0.98-1.10 s (docs/benchmarks.md, session 22).
+trim threshold is free, and it maps large blocks afresh. Each such array is then paid for again in page faults,
+with the kernel zeroing every page. A thesis-case relaxation (``relax(..., "equalize", "slide")``) took
+40,000-47,000 page faults, 0.10-0.12 s of system time in runs of 1.17-1.22 s; with these settings it took 0-10,
+in 0.98-1.10 s (docs/benchmarks.md, session 22).
 
 The settings are process-wide and last until the process ends, so the library never changes them by itself.
 The command line calls :func:`keep_freed_memory` before it runs a command, and so do the benchmarks. A program
