@@ -23,7 +23,7 @@ from scipy.interpolate import NdBSpline
 
 from hexframe.allocator import keep_freed_memory
 
-ALLOCATOR_TUNED = keep_freed_memory()
+keep_freed_memory()  # run.py's header says whether it took
 
 
 def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
