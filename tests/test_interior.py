@@ -1,5 +1,8 @@
 """The primal-dual interior-point engine on problems with known answers."""
 
+import logging
+import re
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -95,3 +98,40 @@ def test_trial_values_without_jacobians_give_the_same_run():
     assert calls  # the line search used it
     np.testing.assert_array_equal(lean.x, plain.x)
     assert lean.iterations == plain.iterations and lean.history == plain.history
+
+
+def _damping_trace(caplog, damping: str) -> tuple[list[float], list[float]]:
+    """The damping and step length of every iteration of a projection onto a half-space from just inside it,
+    with linear residuals and constraint (the Gauss-Newton model is exact): only the fraction to the boundary
+    cuts the steps."""
+    point = np.array([-3.0, 0.1, 0.0])
+
+    def fun(x):
+        return x - point, sp.identity(3, format="csr"), x[:1].copy(), sp.csr_matrix(np.eye(3)[:1])
+
+    caplog.clear()
+    with caplog.at_level(logging.DEBUG, logger="hexframe"):
+        res = interior_point(fun, np.array([-0.45, 0.0, 0.0]), np.array([-0.5]), np.array([np.inf]),
+                             settings=IPSettings(mu0=1e-4, mu_min=1e-12, damping=damping))
+    assert res.converged
+    np.testing.assert_allclose(res.x, [-0.5, 0.1, 0.0], atol=1e-6)
+    lines = [m for m in caplog.messages if m.startswith("IP ") and "damping" in m]
+    return ([float(re.search(r"damping ([\d.e+-]+)", m).group(1)) for m in lines],
+            [float(re.search(r"step ([\d.e+-]+),", m).group(1)) for m in lines])
+
+
+def test_search_damping_ignores_steps_cut_by_the_boundary_alone(caplog):
+    """"step" raises the damping whenever a step is shorter than 1, "search" only when the line search refused
+    a trial point: here none is refused, so its damping only falls."""
+    lam0 = IPSettings().lam0
+    lam_step, steps = _damping_trace(caplog, "step")
+    lam_search, _ = _damping_trace(caplog, "search")
+    assert min(steps) < 0.1  # the fraction to the boundary did cut
+    assert max(lam_step) > lam0
+    assert max(lam_search) < lam0
+
+
+def test_unknown_damping_rule_is_refused():
+    fun, lo, hi = _disk(np.array([3.0, 4.0, 0.0]))
+    with pytest.raises(ValueError, match="damping"):
+        interior_point(fun, np.zeros(3), lo, hi, settings=IPSettings(damping="trust"))

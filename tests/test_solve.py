@@ -139,10 +139,15 @@ def test_a_sliding_frame_outside_the_envelope_starts_from_its_relaxation(thesis,
     assert short["passes"] == 2 and short["relaxed_start"] is None and short["interior_point_pass"] == 2
     assert short["converged"] and short["best_pass"] == 2, short["reason"]
     assert short["max_length_error"] <= 0.1 and short["quality"]["ok"] and len(short["targets"]) == 1
-    # its tightening (corner turns held, as in the pass) brings the nodes closer without folding a cell
+    # its tightening (corner turns held, as in the pass) runs after it, and is kept only where it brings the
+    # farthest node closer: it lowers the offsets' sum of squares, not their max (measured: from the pass's
+    # 7.65 mm the max rose to 7.69, so the pass's result stands; before the pass's "search" damping the pass
+    # ended at 7.81 mm and the tightening took it to 7.50)
     tight = short["tighten"]
-    assert tight["ran"] and tight["adopted"] and tight["after_pass"] == 2
-    assert tight["deviation_max_after"] < tight["deviation_max_before"]
+    assert tight["ran"] and tight["after_pass"] == 2
+    before, after = tight["deviation_max_before"], tight["deviation_max_after"]
+    assert not tight["adopted"] or after < before
+    assert short["deviation_max"] == pytest.approx(after if tight["adopted"] else before)
 
 
 def test_a_free_boundary_starts_from_the_relaxation(thesis):

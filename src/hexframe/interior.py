@@ -70,13 +70,16 @@ class IPSettings:
         the line search for 300 iterations (thesis K = 1 free, tightening the last pass: 0.70 mm off the
         surface; damped, 70 iterations to 1.5e-9 mm)
     damping : how the damping moves after a step: "step" (x4 when the step is shorter than 1, /3 when it is
-        full) or "ratio" (by the merit's actual decrease against the model's for the step taken: /3 above 0.75,
-        x4 below 0.25, as a trust region). "step" also raises it where only the fraction to the boundary cut
-        the step, nearly every step on a large frame, so the damping sits at its cap and the steps crawl: the
-        relaxation's hex 70 x 70 free (10,011 nodes) stopped on its 300-iteration cap at std 0.354 mm with
-        "step", and reached one length (1e-7 mm) in 178 with "ratio". The lifted phase one and the
-        tightening, whose merits are dominated by the barrier, keep "step" (with "ratio" the first stalled
-        outside on the seed's D_R start and the second ran to its iteration cap)
+        full), "search" (x4 when the line search refused its first trial point, /3 otherwise: a step shortened
+        by the fraction to the boundary alone lowers it) or "ratio" (by the merit's actual decrease against the
+        model's for the step taken: /3 above 0.75, x4 below 0.25, as a trust region). "step" also raises it
+        where only the fraction to the boundary cut the step, nearly every step on a large frame, so the
+        damping sits at its cap and the steps crawl: the relaxation's hex 70 x 70 free (10,011 nodes) stopped
+        on its 300-iteration cap at std 0.354 mm with "step", and reached one length (1e-7 mm) in 178 with
+        "ratio". The lifted phase one and the tightening, whose merits are dominated by the barrier, keep
+        "step" (with "ratio" the first stalled outside on the seed's D_R start and the second ran to its
+        iteration cap; with "search" the tightening took 3-10 % more iterations for the same results); the
+        rationalisation's interior-point pass takes "search" (:mod:`hexframe.solve_lifted`)
     solver : direct solver of :func:`hexframe.optim.factorize` ("auto", "cholesky", "ldl", "cholmod", "pardiso")
     """
 
@@ -157,7 +160,7 @@ def interior_point(
         ``cost`` and ``history`` are 1/2 |r|^2 (the barrier terms excluded).
     """
     cfg = IPSettings() if settings is None else settings
-    if cfg.damping not in ("step", "ratio"):
+    if cfg.damping not in ("step", "ratio", "search"):
         raise ValueError(f"interior_point: unknown damping rule {cfg.damping!r}")
     t0 = time.perf_counter()
     n = x0.size
@@ -263,6 +266,8 @@ def interior_point(
             modelled = alpha * gdx - 0.5 * alpha * alpha * (gdx - lam * float(dx @ (d_res * dx)))
             ratio = (phi - phi_new) / modelled if modelled > 0.0 else 0.0
             lam = max(lam / 3.0, 1e-12) if ratio > 0.75 else (min(lam * 4.0, 1.0) if ratio < 0.25 else lam)
+        elif cfg.damping == "search":
+            lam = max(lam / 3.0, 1e-12) if trial == 0 else min(lam * 4.0, 1.0)
         else:
             lam = max(lam / 3.0, 1e-12) if alpha == 1.0 else min(lam * 4.0, 1.0)
         # duals: the Newton step with its own fraction to the boundary, kept near mu / s

@@ -307,8 +307,11 @@ def lifted_pass(prob, terms: Terms, z0: np.ndarray, assignment: np.ndarray, *, t
                     break
                 return None
             mu_share = _SURFACE_MU_SHARE if stage is surface_prob else _LIFTED_MU_SHARE
+            # damping "search": with "step" the fraction to the boundary cut nearly every step on large frames,
+            # the damping sat at its cap and a round ended "solved" on a Newton decrement the damping had shrunk
+            # (hex 50 x 97 held scale: 65 + 28 iterations to tau 0.018 mm; with "search" one round of 68 to 3e-9)
             settings = IPSettings(max_iter=max_iter, mu0=np.inf, mu_min=(mu_share * lp.band) ** 2, tol=1e-3,
-                                  solver="cholesky")
+                                  damping="search", solver="cholesky")
             res = interior_point(lp.fun, lp.zr0, lp.c_lo, lp.c_hi, lower=lp.lower, upper=lp.upper,
                                  settings=settings, curvature=lp.curvature, values=lp.values, callback=step)
             record.setdefault("tau_start", float(lp.zr0[-1]))
