@@ -412,7 +412,10 @@ def test_tighten_damps_the_variables_no_residual_touches(thesis):
 
 
 def test_tighten_leaves_an_on_surface_result_alone(thesis, seed_frame):
-    rat = hf.rationalize(hf.tessellate(thesis, layout="thesis", num=16), thesis, lengths=2, tol=0.1,
+    """The seed grid at num = 20, K = 3 slide: its first pass ends on the surface (7e-13 mm), so the tightening
+    does not run. (num = 16, K = 2 did so until session 23's relaxation; from that one its pass ends 7.1 mm off
+    and the tightening brings every node within 1.2e-10 mm.)"""
+    rat = hf.rationalize(hf.tessellate(thesis, layout="thesis", num=20), thesis, lengths=3, tol=0.1,
                          boundary="slide")
     assert rat.converged and rat.report["deviation_max"] < 1e-3 and rat.report["tighten"] == {"ran": False}
 

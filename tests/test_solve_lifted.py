@@ -140,7 +140,7 @@ def relaxed_10x10(thesis):
 def test_the_surface_round_keeps_a_relaxed_frame_near_its_start(thesis, relaxed_10x10, monkeypatch):
     """Hex 10 x 10 relaxed (slide, a degree inside the envelope), K = 3 slide: its lengths nearly fit their
     targets, so the round on the surface also weighs the nodes' movement. It meets the bands there with the
-    nodes moved less than a fifth as far as without the term (measured: 2.7 mm against 33.5 mm on ~120 mm
+    nodes moved less than a fifth as far as without the term (measured: 2.3 mm against 37.9 mm on ~120 mm
     struts), every strut within its band, which is narrower than the plain rounds' so that each class spans at
     most 0.95 tol: as many variations at tol as targets, though the lengths use their band."""
     f = relaxed_10x10
@@ -172,16 +172,17 @@ def _surface_pass_inputs(f, thesis):
 
 def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_its_end_more_lightly(
         thesis, relaxed_10x10):
-    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.21 (against 0.11 as _lifted would weigh it):
-    that round ends with tau above its goal (measured 0.017 mm in 37 iterations), so it runs again from its end
-    with the weight squared times MOVEMENT_RETRY, which meets the goal on the surface (0.0018 mm in 12) with the
-    nodes still near the start (2.7 mm on average against 33.5 mm without the term)."""
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.3 (against 0.11 as _lifted would weigh it):
+    that round ends with tau above its goal (measured 0.023 mm in 29 iterations), so it runs again from its end
+    with the weight squared times MOVEMENT_RETRY, which meets the goal on the surface (0.0025 mm in 13) with the
+    nodes still near the start (2.3 mm on average against 37.9 mm without the term). (Measured on the
+    relaxation of session 23; the relaxation of session 21 needed 0.21 for the same path.)"""
     f = relaxed_10x10
     clus, prob, terms, z, kw = _surface_pass_inputs(f, thesis)
-    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.21, **kw)
+    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.3, **kw)
     first, retry = rec["rounds"]
-    assert first["on_surface"] and first["movement_weight"] == 0.21 and first["tau"] > MOVING_TAU_DONE * 0.1
-    assert retry["on_surface"] and retry["movement_weight"] == pytest.approx(0.21 * np.sqrt(MOVEMENT_RETRY))
+    assert first["on_surface"] and first["movement_weight"] == 0.3 and first["tau"] > MOVING_TAU_DONE * 0.1
+    assert retry["on_surface"] and retry["movement_weight"] == pytest.approx(0.3 * np.sqrt(MOVEMENT_RETRY))
     assert rec["on_surface"] and retry["tau"] <= MOVING_TAU_DONE * 0.1
     uvh, tg = prob.split(z_end)
     g = f.with_nodes(thesis.evaluate(uvh[:, 0], uvh[:, 1]), uvh[:, :2])
@@ -195,16 +196,16 @@ def test_a_surface_round_that_misses_with_the_movement_term_is_run_again_from_it
 
 
 def test_a_surface_round_whose_retry_misses_too_is_run_again_without_it(thesis, relaxed_10x10, monkeypatch):
-    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.21 and its retry as heavily (MOVEMENT_RETRY 1):
-    the retry ends where the first round did, above the goal (measured 0.0173 mm both), and a round on the
+    """Hex 10 x 10 relaxed, K = 3 slide, the movement weighed 0.3 and its retry as heavily (MOVEMENT_RETRY 1):
+    the retry ends where the first round did, above the goal (measured 0.0233 mm both), and a round on the
     surface without the term follows from the start, with the same bits as the pass without the term."""
     f = relaxed_10x10
     clus, prob, terms, z, kw = _surface_pass_inputs(f, thesis)
     z_plain, rec_plain = lifted_pass(prob, terms, z, clus.assignment, **kw)
     monkeypatch.setattr(solve_lifted, "MOVEMENT_RETRY", 1.0)
-    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.21, **kw)
+    z_end, rec = lifted_pass(prob, terms, z, clus.assignment, surface_movement=0.3, **kw)
     first, retry, *after = rec["rounds"]
-    assert first["movement_weight"] == retry["movement_weight"] == 0.21
+    assert first["movement_weight"] == retry["movement_weight"] == 0.3
     assert min(first["tau"], retry["tau"]) > MOVING_TAU_DONE * 0.1
     assert after == rec_plain["rounds"] and len(after) == 1 and rec["on_surface"]
     assert np.array_equal(z_end, z_plain)

@@ -55,8 +55,10 @@ _FEASIBILITY_FTOL = 1e-6  # the feasibility phase's stall test (ftol 1e-3 stoppe
 _FEASIBILITY_ITER = 100
 _PENALTY_ITER = 60  # iterations at most per warm-start penalty weight
 # barrier parameter of the interior-point phase, first and last, times the squared mean strut length (so
-# 1.0 and 1e-8 mm^2 on the thesis case)
-_MU0 = 4e-4
+# 10.5 and 1e-8 mm^2 on the thesis case; the first is capped by the cost per slack). 4e-3 against 4e-4: thesis
+# fixed / slide 66 / 81 iterations against 69 / 87 (std 3.164 / 0.321 mm against 3.186 / 0.330), 15 frames
+# 796 iterations against 909, the 10^5-node fixed run 185 against 193 (docs/relax.md, session 23)
+_MU0 = 4e-3
 _MU_MIN = 4e-12
 # the interior point stops at mu_min once a Newton step would lower the cost by less than this fraction: 1e-4
 # took the fixed thesis case from 37 interior iterations to 251 for std 3.239 -> 3.237 mm
