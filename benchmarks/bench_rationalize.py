@@ -76,7 +76,7 @@ def _whole(srf, frame, label: str) -> None:
 
 def _sliding(srf, frame) -> None:
     """The whole rationalisation, K = 3 slide, of a frame relaxed as ``hexframe run`` relaxes it (inside the
-    envelope by SLIDE_START_ROOM from _LIFTED_FIRST_FROM nodes on, so that the interior-point pass comes first);
+    envelope by START_ROOM from _LIFTED_FIRST_FROM nodes on, so that the interior-point pass comes first);
     the relaxation is not timed."""
     angles = hf.solve.start_angles(frame.n_nodes, "slide", (60.0, 165.0))
     rel = hf.relax(frame, srf, "equalize", "slide", angles=angles).frame
@@ -154,9 +154,10 @@ def _tightening(srf, frame) -> None:
     rep = hf.rationalize(frame, srf, lengths=2, tol=0.1, boundary="slide").report
     t = time.perf_counter() - t0
     tg = rep["tighten"]
+    before = (f"{tg['deviation_max_before']:.3g} mm before it" if tg["ran"] else
+              f"the tightening did not run (every node within {hs._TIGHTEN_ABOVE:g} mm of the surface already)")
     emit("rationalize", "thesis num=50, K=2 slide with the tightening: deviation max", rep["deviation_max"], "mm",
-         "", f"{tg.get('deviation_max_before', float('nan')):.3g} mm before it; max|L-t| "
-         f"{rep['max_length_error']:.3g} mm", None)
+         "", f"{before}; max|L-t| {rep['max_length_error']:.3g} mm", None)
     emit("rationalize", f"thesis num=50, K=2 slide with the tightening: time ({rep['passes']} passes, "
          f"{tg.get('iterations', 0)} tightening iterations)", t, "s", "", reference_note(), None)
 
@@ -183,7 +184,8 @@ def main() -> None:
     _interior_pass(srf, hf.relax(frame, srf, "equalize", "slide").frame, "slide", "thesis slide relaxation")
     if not quick():
         f = hf.tessellate(srf, cells=(50, 97))
-        held = hf.relax(f, srf, "equalize", "free", target_length=float(hf.metrics.strut_lengths(f).mean())).frame
+        held = hf.relax(f, srf, "equalize", "free", angles=hf.solve.start_angles(f.n_nodes, "free", (60.0, 165.0)),
+                        target_length=float(hf.metrics.strut_lengths(f).mean())).frame
         _interior_pass(srf, held, "free", "hex 50x97 held-scale free relaxation (as hexframe run)")
         _whole(srf, held, "hex 50x97 from its held-scale free relaxation (as hexframe run)")
         _sliding(srf, hf.tessellate(srf, cells=(70, 70)))

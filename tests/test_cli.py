@@ -377,11 +377,11 @@ def test_a_miss_from_the_struts_a_fixed_boundary_holds_says_so(tmp_path, capsys)
 
 def test_a_large_sliding_frame_relaxes_inside_the_envelope(tmp_path, capsys, monkeypatch):
     """From solve._LIFTED_FIRST_FROM nodes on (lowered here to the small hex frame's), a sliding run relaxes
-    SLIDE_START_ROOM inside the envelope, so that rationalize can start with its interior-point pass; below it,
+    START_ROOM inside the envelope, so that rationalize can start with its interior-point pass; below it,
     at the envelope's own bounds."""
     srf = hf.load_surface("thesis")
     n = hf.tessellate(srf, layout="hex", cells=(16, 16)).n_nodes
-    room = hf.solve.SLIDE_START_ROOM
+    room = hf.solve.START_ROOM
     below = tmp_path / "below"
     rc, _, _ = _run(capsys, "run", "--layout", "hex", "--cells", "16", "16", "--out", str(below), "--quiet")
     assert rc == 0 and _summary(below)["relaxed"]["node_angle_min"] < 60 + room / 2
@@ -392,6 +392,20 @@ def test_a_large_sliding_frame_relaxes_inside_the_envelope(tmp_path, capsys, mon
     assert rc == 0 and s["ok"]
     assert s["relaxed"]["node_angle_min"] > 60 + room - 1e-6 and s["relaxed"]["node_angle_max"] < 165 - room + 1e-6
     assert json.loads((out / "frame.json").read_text())["run"]["rationalize_report"]["interior_point_pass"] == 1
+
+
+def test_a_large_free_frame_relaxes_inside_the_envelope(tmp_path, capsys, monkeypatch):
+    """The same for a free boundary (since session 23: from a held-scale relaxation at the envelope's bounds the
+    pass crawled, hex 50 x 97 K = 3 195 iterations against 44 from 1 degree inside)."""
+    srf = hf.load_surface("thesis")
+    monkeypatch.setattr(hf.solve, "_LIFTED_FIRST_FROM", hf.tessellate(srf, layout="hex", cells=(16, 16)).n_nodes)
+    room = hf.solve.START_ROOM
+    out = tmp_path / "out"
+    rc, _, _ = _run(capsys, "run", "--layout", "hex", "--cells", "16", "16", "--boundary", "free", "--out", str(out),
+                    "--quiet")
+    s = _summary(out)
+    assert rc == 0 and s["ok"]
+    assert s["relaxed"]["node_angle_min"] > 60 + room - 1e-6 and s["relaxed"]["node_angle_max"] < 165 - room + 1e-6
 
 
 def test_free_boundary_keeps_the_frames_scale_unless_asked(tmp_path, capsys):

@@ -712,20 +712,21 @@ def test_a_large_free_frame_starts_with_the_interior_point_pass(thesis, monkeypa
     assert fits["interior_point_pass"] is None and fits["converged"] and len(fits["targets"]) == 1
 
 
-def test_start_angles_narrow_a_large_sliding_frames_relaxation():
-    """The envelope to relax in before rationalize: SLIDE_START_ROOM inside the asked one for a sliding frame
+def test_start_angles_narrow_a_large_sliding_or_free_frames_relaxation():
+    """The envelope to relax in before rationalize: START_ROOM inside the asked one for a sliding or free frame
     large enough to start with the interior-point pass; the asked one otherwise."""
-    room, big = hf.solve.SLIDE_START_ROOM, hf.solve._LIFTED_FIRST_FROM
+    room, big = hf.solve.START_ROOM, hf.solve._LIFTED_FIRST_FROM
     assert hf.solve.start_angles(big, "slide", (60, 165)) == (60 + room, 165 - room)
+    assert hf.solve.start_angles(big, "free", (60, 165)) == (60 + room, 165 - room)
     assert hf.solve.start_angles(big - 1, "slide", (60, 165)) == (60.0, 165.0)
-    assert hf.solve.start_angles(big, "free", (60, 165)) == (60.0, 165.0)
+    assert hf.solve.start_angles(big - 1, "free", (60, 165)) == (60.0, 165.0)
     assert hf.solve.start_angles(big, "fixed", (60, 165)) == (60.0, 165.0)
     assert hf.solve.start_angles(big, "slide", (60, 63)) == (60.0, 63.0)  # too narrow to narrow
 
 
 def test_a_large_sliding_frame_relaxed_inside_the_envelope_starts_with_the_interior_point_pass(thesis,
                                                                                               monkeypatch):
-    """Hex 16 x 16 (561 nodes; _LIFTED_FIRST_FROM lowered to it), slide, K = 3. Relaxed SLIDE_START_ROOM inside the
+    """Hex 16 x 16 (561 nodes; _LIFTED_FIRST_FROM lowered to it), slide, K = 3. Relaxed START_ROOM inside the
     envelope (start_angles), it starts with the interior-point pass, which meets every band on the surface in one
     pass; relaxed at the envelope's own bounds, it starts with the LM pass as before."""
     f = hf.tessellate(thesis, cells=(16, 16))

@@ -65,7 +65,7 @@ from .solve_terms import (
 )
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts",
-           "immovable_reason", "start_angles", "SLIDE_START_ROOM"]
+           "immovable_reason", "start_angles", "START_ROOM"]
 
 log = logging.getLogger("hexframe")
 
@@ -245,10 +245,12 @@ _LIFTED_ITER = 400  # interior-point iterations at most per round of the interio
 _LIFTED_FIRST_FROM = 3_000
 # degrees: a sliding frame of _LIFTED_FIRST_FROM nodes or more starts with the interior-point pass when its node
 # angles all lie at least half this inside the envelope, and ``start_angles`` narrows a relaxation's envelope by
-# it for such a frame. From a relaxation at the envelope's own bounds the pass crawls (thesis hex 70 x 70, K = 3:
-# 422 iterations, 253 s, 2.14 mm off), from one held 1 degree inside it meets the bands on the surface in 32
-# (12.9 s; the LM pass from the usual relaxation: 305 iterations, 81.2 s); docs/rationalize.md, session 17
-SLIDE_START_ROOM = 1.0
+# it for such a frame, sliding or free. From a relaxation at the envelope's own bounds the pass crawls (thesis
+# hex 70 x 70 slide, K = 3: 422 iterations, 253 s, 2.14 mm off), from one held 1 degree inside it meets the
+# bands on the surface in 32 (12.9 s; the LM pass from the usual relaxation: 305 iterations, 81.2 s);
+# docs/rationalize.md, session 17. Free, held scale, K = 3: hex 45 x 90 / 50 x 97 / 55 x 105 59 / 44 / 39
+# iterations against 197 / 195 / 151 (docs/rationalize.md, session 23)
+START_ROOM = 1.0
 # a free interior-point pass whose best result (tightened) leaves a node more than this many tolerances off the
 # surface is run once more from its start with the scale held within WIDE_SCALE_SHARE (solve_lifted)
 _WIDEN_ABOVE = 10.0
@@ -485,20 +487,21 @@ def _inside(frame: Frame, surface, angles: tuple[float, float]) -> bool:
 
 def _starts_lifted(frame: Frame, surface, boundary: str, angles: tuple[float, float]) -> bool:
     """Whether a large frame's first pass may be the interior-point one: a free frame strictly inside the
-    envelope, a sliding one with every node angle at least half of ``SLIDE_START_ROOM`` inside it."""
+    envelope, a sliding one with every node angle at least half of ``START_ROOM`` inside it."""
     if boundary == "free":
         return _inside(frame, surface, angles)
-    room = 0.5 * SLIDE_START_ROOM
+    room = 0.5 * START_ROOM
     return boundary == "slide" and _inside(frame, surface, (angles[0] + room, angles[1] - room))
 
 
 def start_angles(n_nodes: int, boundary: str, angles: tuple[float, float]) -> tuple[float, float]:
     """The node-angle envelope (degrees) to relax a frame of ``n_nodes`` in before :func:`rationalize` with
-    ``boundary`` and ``angles``: narrowed by ``SLIDE_START_ROOM`` for a sliding frame large enough to start
-    with the interior-point pass, so that it can; ``angles`` otherwise (also when narrowing would leave less
-    than the 2 degrees a relaxation needs)."""
-    if boundary == "slide" and n_nodes >= _LIFTED_FIRST_FROM and angles[1] - angles[0] >= 2 + 2 * SLIDE_START_ROOM:
-        return float(angles[0]) + SLIDE_START_ROOM, float(angles[1]) - SLIDE_START_ROOM
+    ``boundary`` and ``angles``: narrowed by ``START_ROOM`` for a sliding or free frame large enough to start
+    with the interior-point pass, so that the pass starts with room; ``angles`` otherwise (also when narrowing
+    would leave less than the 2 degrees a relaxation needs)."""
+    large = n_nodes >= _LIFTED_FIRST_FROM and boundary in ("slide", "free")
+    if large and angles[1] - angles[0] >= 2 + 2 * START_ROOM:
+        return float(angles[0]) + START_ROOM, float(angles[1]) - START_ROOM
     return float(angles[0]), float(angles[1])
 
 
@@ -781,7 +784,7 @@ def rationalize(
         if it did not run). With a free boundary, a start strictly inside the envelope whose lengths
         do not fit their targets yet and 3,000 nodes or more, the interior-point pass is the first (there the
         first LM pass missed on 5 of the 6 frames measured, docs/rationalize.md); so it is with a sliding
-        boundary from a start with every node angle half of ``SLIDE_START_ROOM`` inside the envelope (a
+        boundary from a start with every node angle half of ``START_ROOM`` inside the envelope (a
         relaxation in :func:`start_angles`: hex 70 x 70, 12.9 s against 81.2 s for the LM pass).
         With a free boundary (clustered targets, or one given target) the input is relaxed first (with
         ``target_length`` the target if it is held) — a converged free relaxation makes every length equal on
