@@ -395,8 +395,9 @@ def test_a_large_sliding_frame_relaxes_inside_the_envelope(tmp_path, capsys, mon
 
 
 def test_a_large_free_frame_relaxes_inside_the_envelope(tmp_path, capsys, monkeypatch):
-    """The same for a free boundary (since session 23: from a held-scale relaxation at the envelope's bounds the
-    pass crawled, hex 50 x 97 K = 3 195 iterations against 44 from 1 degree inside)."""
+    """From solve._LIFTED_FIRST_FROM nodes on (lowered here to the small hex frame's), a free run relaxes
+    START_ROOM inside the envelope too, since session 23: from a held-scale relaxation at the envelope's bounds
+    the interior-point pass crawled (hex 50 x 97 K = 3: 195 iterations, against 44 from 1 degree inside)."""
     srf = hf.load_surface("thesis")
     monkeypatch.setattr(hf.solve, "_LIFTED_FIRST_FROM", hf.tessellate(srf, layout="hex", cells=(16, 16)).n_nodes)
     room = hf.solve.START_ROOM
