@@ -147,18 +147,20 @@ def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
                         f"{rep['deviation_max']:.3g} mm"), t <= 2.0)
 
 
-def _tightening(srf, frame) -> None:
-    """K = 2 slide on the thesis case, where exact lengths leave nodes off the surface: the whole run and what
-    the tightening (the tolerance spent on the surface) does."""
+def _tightening(srf) -> None:
+    """K = 1 slide on the thesis surface at num = 30, where one exact length leaves nodes far off the surface: the
+    whole run and what the tightening (the tolerance spent on the surface) does. (The num = 50 K = 2 slide case
+    this row used to time now ends its pass on the surface, so the tightening did not run there.)"""
+    frame = hf.tessellate(srf, layout="thesis", num=30)
     t0 = time.perf_counter()
-    rep = hf.rationalize(frame, srf, lengths=2, tol=0.1, boundary="slide").report
+    rep = hf.rationalize(frame, srf, lengths=1, tol=0.1, boundary="slide").report
     t = time.perf_counter() - t0
     tg = rep["tighten"]
-    before = (f"{tg['deviation_max_before']:.3g} mm before it" if tg["ran"] else
+    before = (f"{tg['deviation_max_before']:.3g} mm before it, adopted={tg['adopted']}" if tg["ran"] else
               f"the tightening did not run (every node within {hs._TIGHTEN_ABOVE:g} mm of the surface already)")
-    emit("rationalize", "thesis num=50, K=2 slide with the tightening: deviation max", rep["deviation_max"], "mm",
+    emit("rationalize", "thesis num=30, K=1 slide with the tightening: deviation max", rep["deviation_max"], "mm",
          "", f"{before}; max|L-t| {rep['max_length_error']:.3g} mm", None)
-    emit("rationalize", f"thesis num=50, K=2 slide with the tightening: time ({rep['passes']} passes, "
+    emit("rationalize", f"thesis num=30, K=1 slide with the tightening: time ({rep['passes']} passes, "
          f"{tg.get('iterations', 0)} tightening iterations)", t, "s", "", reference_note(), None)
 
 
@@ -169,7 +171,7 @@ def main() -> None:
     _thesis_k3(srf, hf.relax(frame, srf, "equalize", "slide").frame,
                "from the slide relaxation (as hexframe run)", False)
     if not quick():
-        _tightening(srf, frame)
+        _tightening(srf)
     sweeps = 200 if quick() else 2000
     t0 = time.perf_counter()
     seed = hf.rationalize(frame, srf, lengths=9, tol=0.1, method="thesis", cluster="range", max_iter=sweeps)
