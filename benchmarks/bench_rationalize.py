@@ -131,8 +131,11 @@ def _kernels(srf, frame) -> None:
     if t_par is not None:
         emit("rationalize", f"{n:,} nodes: one sparse Cholesky (MKL PARDISO, analysis included; the solver's "
              "choice here)", t_par, "s", "", f"{t_chol / t_par:.1f}x faster than CHOLMOD", None)
-    emit("rationalize", f"{n:,} nodes: projected whole solve (250 it x 1.5 x (evaluation + factorisation))",
-         projected, "s", "<= 120 s", reference_note("projection from the two kernels, not a run"), projected <= 120.0)
+    # not the path hexframe run takes at this size (it relaxes, then the interior-point pass: the free 1e5 row of
+    # bench_rationalize_1e5.py times that whole run), so no bar: what the LM passes alone would cost from the grid
+    emit("rationalize", f"{n:,} nodes: the LM passes from the raw grid (relaxed_start=False), projected "
+         "(250 it x 1.5 x (evaluation + factorisation))", projected, "s", "",
+         reference_note("projection from the two kernels, not a run"), None)
 
 
 def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
