@@ -128,9 +128,9 @@ class Pardiso:
         # of one matrix differed in the last bits, and the optimisers' paths with them; it made the solves slower
         # (0.30 s against 0.12 s at 2e5 unknowns), not the factorisations
         self._iparm[33] = max(int(lib.MKL_Get_Max_Threads()), 1)
-        # the two-level factorisation: the same factor bit for bit run after run, as CNR asks, and its solves 2.5x
-        # faster (0.095 s against 0.25 s at 301,471 unknowns, the rationalisation's free 1e5-node pass), the
-        # numerical factorisation as fast (1.2-2.1 s either way on the 2-core machine)
+        # the two-level factorisation: with CNR still bitwise reproducible (four factorisations of one matrix gave
+        # the same solution bit for bit), its solves 2.5x faster (0.095 s against 0.25 s at 301,471 unknowns, the
+        # rationalisation's free 1e5-node pass) and its numerical factorisation as fast (1.2-2.1 s either way)
         self._iparm[23] = 1
         self._finalizer = weakref.finalize(self, _release, lib, self._pt, n, self._ia, self._ja, self._iparm)
         self._a = np.ascontiguousarray(u.data[self._order], dtype=np.float64)
