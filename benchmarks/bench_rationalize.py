@@ -15,6 +15,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
+import cached_relaxation
 import hexframe as hf
 from common import emit, peak_rss_mb, quick, reference_note
 from hexframe import pardiso
@@ -78,8 +79,8 @@ def _sliding(srf, frame) -> None:
     """The whole rationalisation, K = 3 slide, of a frame relaxed as ``hexframe run`` relaxes it (inside the
     envelope by START_ROOM from _LIFTED_FIRST_FROM nodes on, so that the interior-point pass comes first);
     the relaxation is not timed."""
-    angles = hf.solve.start_angles(frame.n_nodes, "slide", (60.0, 165.0))
-    rel = hf.relax(frame, srf, "equalize", "slide", angles=angles).frame
+    angles = cached_relaxation.relax_angles(frame.n_nodes, "slide")
+    rel = cached_relaxation.relax_as_run(frame, srf, "slide").frame
     t0 = time.perf_counter()
     rat = hf.rationalize(rel, srf, lengths=3, tol=0.1, boundary="slide")
     t = time.perf_counter() - t0
@@ -189,8 +190,7 @@ def main() -> None:
     _interior_pass(srf, hf.relax(frame, srf, "equalize", "slide").frame, "slide", "thesis slide relaxation")
     if not quick():
         f = hf.tessellate(srf, cells=(50, 97))
-        held = hf.relax(f, srf, "equalize", "free", angles=hf.solve.start_angles(f.n_nodes, "free", (60.0, 165.0)),
-                        target_length=float(hf.metrics.strut_lengths(f).mean())).frame
+        held = cached_relaxation.relax_as_run(f, srf, "free").frame
         _interior_pass(srf, held, "free", "hex 50x97 held-scale free relaxation (as hexframe run)")
         _whole(srf, held, "hex 50x97 from its held-scale free relaxation (as hexframe run)")
         _sliding(srf, hf.tessellate(srf, cells=(70, 70)))

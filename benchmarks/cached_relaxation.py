@@ -33,9 +33,9 @@ def relax_angles(n_nodes: int, boundary: str = "slide") -> tuple[float, float]:
     return hf.solve.start_angles(n_nodes, boundary, ANGLES)
 
 
-def _relax(surface: hf.NurbsSurface, boundary: str) -> hf.RelaxResult:
-    """The relaxation ``hexframe run`` makes of the grid before rationalising it."""
-    frame = hf.tessellate(surface, cells=CELLS[boundary])
+def relax_as_run(frame: hf.Frame, surface: hf.NurbsSurface, boundary: str) -> hf.RelaxResult:
+    """The relaxation ``hexframe run`` makes of ``frame`` before rationalising it with ``boundary`` ("slide" or
+    "free"): inside :func:`relax_angles`, a free frame's mean strut length held at the drawn one's."""
     target = float(hf.metrics.strut_lengths(frame).mean()) if boundary == "free" else None
     return hf.relax(frame, surface, "equalize", boundary, angles=relax_angles(frame.n_nodes, boundary),
                     target_length=target)
@@ -66,7 +66,7 @@ def main(argv: list[str]) -> int:
     surface = hf.load_surface("thesis")
     for boundary in which:
         t0 = time.perf_counter()
-        result = _relax(surface, boundary)
+        result = relax_as_run(hf.tessellate(surface, cells=CELLS[boundary]), surface, boundary)
         print(f"{boundary}: {result!r} in {time.perf_counter() - t0:.0f} s")
         DATA.mkdir(exist_ok=True)
         np.savez_compressed(PATHS[boundary], uv=result.frame.uv)
