@@ -117,3 +117,17 @@ def test_turn_windings_tell_a_folded_cell_from_a_simple_one():
     sines, _ = env.turn_terms(uv, corners, gradients=False)
     assert np.all(sines > 0.0)
     np.testing.assert_allclose(env.turn_windings(uv, corners), [1.0, 2.0], atol=1e-12)
+
+
+def test_chain_to_uv_is_the_chain_rule_per_row():
+    """(k, t, 3) position gradients times the surface's derivatives at each row's nodes: d/du = g . S_u, d/dv =
+    g . S_v, as a plain per-row matrix product gives them."""
+    rng = np.random.default_rng(3)
+    su, sv = rng.normal(size=(7, 3)), rng.normal(size=(7, 3))
+    nodes = rng.integers(0, 7, size=(5, 3))
+    grad = rng.normal(size=(5, 3, 3))
+    out = env.chain_to_uv(grad, nodes, su, sv)
+    assert out.shape == (5, 3, 2)
+    frames = np.stack([su, sv], axis=2)  # (n, 3, 2): d x / d (u, v) per node
+    expected = np.array([[grad[k, t] @ frames[nodes[k, t]] for t in range(3)] for k in range(5)])
+    np.testing.assert_allclose(out, expected, rtol=1e-14, atol=1e-14)
