@@ -97,8 +97,8 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
     """``weight_s d2 L_s`` (weight >= 0, (m,)) as rank-one terms: ``sum_t v_t v_t^T`` with v (m, 2, 2, 3), term t
     (the two unit vectors e_1, e_2 normal to the strut), then node a and node b, then x, y, z.
     d2 L / d(a, b)^2 = [[P, -P], [-P, P]] with P = (I - e e^T) / L = (e_1 e_1^T + e_2 e_2^T) / L."""
-    # component arrays rather than (m, 3) rows and np.cross: the same operations, bit for bit (the dot products
-    # summed in np.einsum's order, (x + z) + y), in 0.6x the time
+    # component arrays rather than (m, 3) rows and np.cross: the same operations, bit for bit (the strut's length
+    # summed in np.einsum's order, (x + z) + y, e_1's norm in np.linalg.norm's, (x + y) + z), in 0.6x the time
     cols = [np.ascontiguousarray(x[:, k]) for k in range(3)]
     d = [c[struts[:, 1]] - c[struts[:, 0]] for c in cols]
     length = np.sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1])
@@ -113,7 +113,7 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
     zero = np.zeros_like(e[0])
     c = [np.choose(axis, [zero, -e[2], e[1]]), np.choose(axis, [e[2], zero, -e[0]]),
          np.choose(axis, [-e[1], e[0], zero])]
-    norm = np.sqrt((c[0] * c[0] + c[2] * c[2]) + c[1] * c[1])
+    norm = np.sqrt((c[0] * c[0] + c[1] * c[1]) + c[2] * c[2])
     e1 = [ck / norm for ck in c]
     e2 = [e[1] * e1[2] - e[2] * e1[1], e[2] * e1[0] - e[0] * e1[2], e[0] * e1[1] - e[1] * e1[0]]
     scale = np.where(void, 0.0, np.sqrt(weight / safe))

@@ -49,24 +49,46 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     """
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
     on_surface = not np.any(h)
+    # component arrays rather than (n, 3) rows, np.cross and np.linalg.norm: the same operations bit for bit (the
+    # norm summed (x + y) + z as np.linalg.norm sums, the projections (x + z) + y as np.einsum did), in half
+    # the time on the thesis case
     if not derivatives or on_surface:  # the same operations as below, so the same bits as with derivatives
         s, su, sv = surface.first_derivatives(u, v, clamp=True)
-        nn = np.cross(su, sv)
-        nrm = nn / np.linalg.norm(nn, axis=1)[:, None]
-        x = s + h[:, None] * nrm
-        return x, (np.stack([su, sv, nrm], axis=2) if derivatives else None)
+        nrm, _ = _unit_normal(_columns(su), _columns(sv))
+        x = np.column_stack([s[:, k] + h * nrm[k] for k in range(3)])
+        return x, (np.stack([su, sv, np.column_stack(nrm)], axis=2) if derivatives else None)
     s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
-    nn = np.cross(su, sv)
-    ln = np.linalg.norm(nn, axis=1)[:, None]
-    nrm = nn / ln
-    n_u = np.cross(suu, sv) + np.cross(su, suv)
-    n_v = np.cross(suv, sv) + np.cross(su, svv)
-    nu = (n_u - nrm * np.einsum("ij,ij->i", nrm, n_u)[:, None]) / ln
-    nv = (n_v - nrm * np.einsum("ij,ij->i", nrm, n_v)[:, None]) / ln
-    hh = h[:, None]
-    x = s + hh * nrm
-    dx = np.stack([su + hh * nu, sv + hh * nv, nrm], axis=2)
+    c_u, c_v, c_uu, c_uv, c_vv = (_columns(d) for d in (su, sv, suu, suv, svv))
+    nrm, ln = _unit_normal(c_u, c_v)
+    n_u = [a + b for a, b in zip(_cross(c_uu, c_v), _cross(c_u, c_uv), strict=True)]
+    n_v = [a + b for a, b in zip(_cross(c_uv, c_v), _cross(c_u, c_vv), strict=True)]
+    p_u = (nrm[0] * n_u[0] + nrm[2] * n_u[2]) + nrm[1] * n_u[1]
+    p_v = (nrm[0] * n_v[0] + nrm[2] * n_v[2]) + nrm[1] * n_v[1]
+    x = np.empty_like(s)
+    dx = np.empty(s.shape + (3,))
+    for k in range(3):
+        x[:, k] = s[:, k] + h * nrm[k]
+        dx[:, k, 0] = su[:, k] + h * ((n_u[k] - nrm[k] * p_u) / ln)
+        dx[:, k, 1] = sv[:, k] + h * ((n_v[k] - nrm[k] * p_v) / ln)
+        dx[:, k, 2] = nrm[k]
     return x, dx
+
+
+def _columns(a: np.ndarray) -> list[np.ndarray]:
+    """The three columns of ``a`` (n, 3), each contiguous."""
+    return [np.ascontiguousarray(a[:, k]) for k in range(3)]
+
+
+def _cross(a: list[np.ndarray], b: list[np.ndarray]) -> list[np.ndarray]:
+    """``a x b`` for vectors given as component arrays, as np.cross computes it."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _unit_normal(c_u: list[np.ndarray], c_v: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+    """``Su x Sv / |Su x Sv|`` as component arrays, and ``|Su x Sv|`` (n,)."""
+    nn = _cross(c_u, c_v)
+    ln = np.sqrt((nn[0] * nn[0] + nn[1] * nn[1]) + nn[2] * nn[2])
+    return [c / ln for c in nn], ln
 
 
 def angle_triples(n: int, struts: np.ndarray) -> np.ndarray:
