@@ -131,3 +131,10 @@ def test_chain_to_uv_is_the_chain_rule_per_row():
     frames = np.stack([su, sv], axis=2)  # (n, 3, 2): d x / d (u, v) per node
     expected = np.array([[grad[k, t] @ frames[nodes[k, t]] for t in range(3)] for k in range(5)])
     np.testing.assert_allclose(out, expected, rtol=1e-14, atol=1e-14)
+
+
+def test_cross_on_components_is_numpys_cross():
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    got = np.column_stack(env.cross(env.components(a), env.components(b)))
+    assert np.array_equal(got, np.cross(a, b))  # the same operations, so the same bits

@@ -23,7 +23,20 @@ __all__ = [
     "turn_terms",
     "chain_to_uv",
     "JacobianPattern",
+    "components",
+    "cross",
 ]
+
+
+def components(a: np.ndarray) -> list[np.ndarray]:
+    """The three columns of ``a`` (n, 3), each contiguous: vectors as component arrays, on which the terms here
+    compute (the same operations as on (n, 3) rows, in a fraction of the time)."""
+    return [np.ascontiguousarray(a[:, k]) for k in range(3)]
+
+
+def cross(a: list[np.ndarray], b: list[np.ndarray]) -> list[np.ndarray]:
+    """``a x b`` for vectors given as component arrays, computed as np.cross computes it (the same bits)."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 def angle_triplets(n_nodes: int, struts: np.ndarray) -> np.ndarray:
@@ -99,8 +112,7 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
     d2 L / d(a, b)^2 = [[P, -P], [-P, P]] with P = (I - e e^T) / L = (e_1 e_1^T + e_2 e_2^T) / L."""
     # component arrays rather than (m, 3) rows and np.cross: the same operations, bit for bit (the strut's length
     # summed in np.einsum's order, (x + z) + y, e_1's norm in np.linalg.norm's, (x + y) + z), in 0.6x the time
-    cols = [np.ascontiguousarray(x[:, k]) for k in range(3)]
-    d = [c[struts[:, 1]] - c[struts[:, 0]] for c in cols]
+    d = [c[struts[:, 1]] - c[struts[:, 0]] for c in components(x)]
     length = np.sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1])
     # a strut of (next to) no length, as a trial step may make one, has no direction and an unbounded Hessian:
     # its terms are left out (zero rows), which keeps the model finite and semidefinite
@@ -115,7 +127,7 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
          np.choose(axis, [-e[1], e[0], zero])]
     norm = np.sqrt((c[0] * c[0] + c[1] * c[1]) + c[2] * c[2])
     e1 = [ck / norm for ck in c]
-    e2 = [e[1] * e1[2] - e[2] * e1[1], e[2] * e1[0] - e[0] * e1[2], e[0] * e1[1] - e[1] * e1[0]]
+    e2 = cross(e, e1)
     scale = np.where(void, 0.0, np.sqrt(weight / safe))
     v = np.empty((struts.shape[0], 2, 2, 3))
     for k in range(3):
@@ -142,7 +154,7 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     # component arrays (x, y, z) rather than (k, 3) rows: the same operations in 0.4x the time (the dot
     # product summed in the order np.einsum summed it here, (x + z) + y, so the results are the same bit for bit)
     t0, t1, t2 = triplets[:, 0], triplets[:, 1], triplets[:, 2]
-    cols = [np.ascontiguousarray(x[:, d]) for d in range(3)]
+    cols = components(x)
     a = [xd[t1] - xd[t0] for xd in cols]
     b = [xd[t2] - xd[t0] for xd in cols]
     la = np.maximum(np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), 1e-150)
@@ -150,9 +162,7 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     ea = [ad / la for ad in a]
     eb = [bd / lb for bd in b]
     c = (ea[0] * eb[0] + ea[2] * eb[2]) + ea[1] * eb[1]
-    n0 = ea[1] * eb[2] - ea[2] * eb[1]  # ea x eb
-    n1 = ea[2] * eb[0] - ea[0] * eb[2]
-    n2 = ea[0] * eb[1] - ea[1] * eb[0]
+    n0, n1, n2 = cross(ea, eb)
     s = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
     theta = np.arctan2(s, c)
     if not gradients:
@@ -223,8 +233,9 @@ def chain_to_uv(grad: np.ndarray, nodes: np.ndarray, su: np.ndarray, sv: np.ndar
 
     ``su``, ``sv`` (n, 3) are the surface's first derivatives at every node; ``nodes`` (k, t) the node ids.
     """
-    # component arrays rather than an einsum over gathered (k, t, 3) rows: 0.25-0.4x the time (thesis case, 1e5
-    # nodes), and the dot product summed in the order np.einsum summed it, (x + z) + y: the same bits
+    # component arrays rather than an einsum over gathered (k, t, 3) rows: 0.25x the time on the thesis case,
+    # 0.7x at 1e5 nodes (where the gathers are bound by memory), and the dot product summed in the order
+    # np.einsum summed it, (x + z) + y: the same bits
     out = np.empty(nodes.shape + (2,))
     g0, g1, g2 = grad[..., 0], grad[..., 1], grad[..., 2]
     for j, s in enumerate((su, sv)):

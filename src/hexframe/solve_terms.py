@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .envelope import components, cross
 from .envelope import length_curvature as env_length_curvature
 from .metrics import node_struts
 
@@ -54,14 +55,14 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     # the time on the thesis case
     if not derivatives or on_surface:  # the same operations as below, so the same bits as with derivatives
         s, su, sv = surface.first_derivatives(u, v, clamp=True)
-        nrm, _ = _unit_normal(_columns(su), _columns(sv))
+        nrm, _ = _unit_normal(components(su), components(sv))
         x = np.column_stack([s[:, k] + h * nrm[k] for k in range(3)])
         return x, (np.stack([su, sv, np.column_stack(nrm)], axis=2) if derivatives else None)
     s, su, sv, suu, suv, svv = surface.derivatives(u, v, clamp=True)
-    c_u, c_v, c_uu, c_uv, c_vv = (_columns(d) for d in (su, sv, suu, suv, svv))
+    c_u, c_v, c_uu, c_uv, c_vv = (components(d) for d in (su, sv, suu, suv, svv))
     nrm, ln = _unit_normal(c_u, c_v)
-    n_u = [a + b for a, b in zip(_cross(c_uu, c_v), _cross(c_u, c_uv), strict=True)]
-    n_v = [a + b for a, b in zip(_cross(c_uv, c_v), _cross(c_u, c_vv), strict=True)]
+    n_u = [a + b for a, b in zip(cross(c_uu, c_v), cross(c_u, c_uv), strict=True)]
+    n_v = [a + b for a, b in zip(cross(c_uv, c_v), cross(c_u, c_vv), strict=True)]
     p_u = (nrm[0] * n_u[0] + nrm[2] * n_u[2]) + nrm[1] * n_u[1]
     p_v = (nrm[0] * n_v[0] + nrm[2] * n_v[2]) + nrm[1] * n_v[1]
     x = np.empty_like(s)
@@ -74,19 +75,9 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     return x, dx
 
 
-def _columns(a: np.ndarray) -> list[np.ndarray]:
-    """The three columns of ``a`` (n, 3), each contiguous."""
-    return [np.ascontiguousarray(a[:, k]) for k in range(3)]
-
-
-def _cross(a: list[np.ndarray], b: list[np.ndarray]) -> list[np.ndarray]:
-    """``a x b`` for vectors given as component arrays, as np.cross computes it."""
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
 def _unit_normal(c_u: list[np.ndarray], c_v: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
     """``Su x Sv / |Su x Sv|`` as component arrays, and ``|Su x Sv|`` (n,)."""
-    nn = _cross(c_u, c_v)
+    nn = cross(c_u, c_v)
     ln = np.sqrt((nn[0] * nn[0] + nn[1] * nn[1]) + nn[2] * nn[2])
     return [c / ln for c in nn], ln
 
@@ -173,7 +164,7 @@ def _angles(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
     i, j, k = t.triples[:, 0], t.triples[:, 1], t.triples[:, 2]
     # component arrays gathered from contiguous columns rather than (a, 3) rows: the same operations bit for bit
     # (norms summed (x + y) + z as np.linalg.norm sums, the cosine (x + z) + y as np.einsum did)
-    cols = _columns(x)
+    cols = components(x)
     d1 = [xk[j] - xk[i] for xk in cols]
     d2 = [xk[k] - xk[i] for xk in cols]
     l1 = np.maximum(np.sqrt((d1[0] * d1[0] + d1[1] * d1[1]) + d1[2] * d1[2]), 1e-300)
@@ -245,12 +236,12 @@ def turn_values(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
     # component arrays gathered from contiguous columns rather than (6c, 3) rows, np.cross and np.linalg.norm:
     # the same operations bit for bit (norms summed (x + y) + z, the product with the axis (x + z) + y, as
     # np.linalg.norm and np.einsum sum them), in 0.25-0.3x the time
-    cols = _columns(x)
+    cols = components(x)
     a = [xk[c] - xk[p] for xk in cols]
     b = [xk[n] - xk[c] for xk in cols]
     l1 = np.maximum(np.sqrt((a[0] * a[0] + a[1] * a[1]) + a[2] * a[2]), 1e-150)  # 1e-150: the product stays a
     l2 = np.maximum(np.sqrt((b[0] * b[0] + b[1] * b[1]) + b[2] * b[2]), 1e-150)  # positive double
-    cr, ax = _cross(a, b), t.axes.T
+    cr, ax = cross(a, b), t.axes.T
     tau = ((cr[0] * ax[0] + cr[2] * ax[2]) + cr[1] * ax[1]) / (l1 * l2)
     return tau, np.column_stack(a), np.column_stack(b), l1, l2
 
@@ -266,8 +257,8 @@ def turn(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     # d tau / d e1 and d e2, with e1 = x_c - x_p, e2 = x_n - x_c; the residual is -w tau
     a, b, q = list(e1.T), list(e2.T), list(ax.T)
     ll, t1, t2 = l1 * l2, ta / l1**2, ta / l2**2
-    g1 = np.column_stack([-w * (ck / ll - t1 * ak) for ck, ak in zip(_cross(b, q), a, strict=True)])
-    g2 = np.column_stack([-w * (ck / ll - t2 * bk) for ck, bk in zip(_cross(q, a), b, strict=True)])
+    g1 = np.column_stack([-w * (ck / ll - t1 * ak) for ck, ak in zip(cross(b, q), a, strict=True)])
+    g2 = np.column_stack([-w * (ck / ll - t2 * bk) for ck, bk in zip(cross(q, a), b, strict=True)])
     p, c, n = t.corners[act, 0], t.corners[act, 1], t.corners[act, 2]
     vals = np.column_stack([np.einsum("si,sij->sj", -g1, dx[p]), np.einsum("si,sij->sj", g1 - g2, dx[c]),
                             np.einsum("si,sij->sj", g2, dx[n])])
