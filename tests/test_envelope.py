@@ -133,8 +133,13 @@ def test_chain_to_uv_is_the_chain_rule_per_row():
     np.testing.assert_allclose(out, expected, rtol=1e-14, atol=1e-14)
 
 
-def test_cross_on_components_is_numpys_cross():
+def test_component_helpers_give_numpys_bits():
+    """cross, dot and norm on component arrays against numpy on rows: cross is the same elementwise operations
+    (so the same bits everywhere); dot and norm sum in the order this machine's numpy sums (equal to round-off
+    wherever numpy's own order differs)."""
     rng = np.random.default_rng(4)
-    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
-    got = np.column_stack(env.cross(env.components(a), env.components(b)))
-    assert np.array_equal(got, np.cross(a, b))  # the same operations, so the same bits
+    a, b = rng.normal(size=(500, 3)), rng.normal(size=(500, 3))
+    ca, cb = env.components(a), env.components(b)
+    assert np.array_equal(np.column_stack(env.cross(ca, cb)), np.cross(a, b))
+    np.testing.assert_allclose(env.dot(ca, cb), np.einsum("ij,ij->i", a, b), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(env.norm(ca), np.linalg.norm(a, axis=1), rtol=1e-15, atol=0)

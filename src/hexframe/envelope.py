@@ -25,6 +25,8 @@ __all__ = [
     "JacobianPattern",
     "components",
     "cross",
+    "dot",
+    "norm",
 ]
 
 
@@ -37,6 +39,18 @@ def components(a: np.ndarray) -> list[np.ndarray]:
 def cross(a: list[np.ndarray], b: list[np.ndarray]) -> list[np.ndarray]:
     """``a x b`` for vectors given as component arrays, computed as np.cross computes it (the same bits)."""
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def dot(a: list[np.ndarray], b: list[np.ndarray]) -> np.ndarray:
+    """``a . b`` (n,) for component arrays, summed (x + z) + y as np.einsum sums a row's three products (the same
+    bits as ``np.einsum("ij,ij->i", ...)`` on the rows)."""
+    return (a[0] * b[0] + a[2] * b[2]) + a[1] * b[1]
+
+
+def norm(a: list[np.ndarray]) -> np.ndarray:
+    """``|a|`` (n,) for component arrays, summed (x + y) + z as np.linalg.norm sums (the same bits as
+    ``np.linalg.norm(rows, axis=1)``)."""
+    return np.sqrt((a[0] * a[0] + a[1] * a[1]) + a[2] * a[2])
 
 
 def angle_triplets(n_nodes: int, struts: np.ndarray) -> np.ndarray:
@@ -111,9 +125,9 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
     (the two unit vectors e_1, e_2 normal to the strut), then node a and node b, then x, y, z.
     d2 L / d(a, b)^2 = [[P, -P], [-P, P]] with P = (I - e e^T) / L = (e_1 e_1^T + e_2 e_2^T) / L."""
     # component arrays rather than (m, 3) rows and np.cross: the same operations, bit for bit (the strut's length
-    # summed in np.einsum's order, (x + z) + y, e_1's norm in np.linalg.norm's, (x + y) + z), in 0.6x the time
+    # as np.einsum summed it, e_1's norm as np.linalg.norm did), in 0.6x the time
     d = [c[struts[:, 1]] - c[struts[:, 0]] for c in components(x)]
-    length = np.sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1])
+    length = np.sqrt(dot(d, d))
     # a strut of (next to) no length, as a trial step may make one, has no direction and an unbounded Hessian:
     # its terms are left out (zero rows), which keeps the model finite and semidefinite
     void = length <= 1e-12 * max(float(length.max(initial=0.0)), 1.0)
@@ -125,8 +139,8 @@ def length_curvature(x: np.ndarray, struts: np.ndarray, weight: np.ndarray) -> n
     zero = np.zeros_like(e[0])
     c = [np.choose(axis, [zero, -e[2], e[1]]), np.choose(axis, [e[2], zero, -e[0]]),
          np.choose(axis, [-e[1], e[0], zero])]
-    norm = np.sqrt((c[0] * c[0] + c[1] * c[1]) + c[2] * c[2])
-    e1 = [ck / norm for ck in c]
+    size = norm(c)
+    e1 = [ck / size for ck in c]
     e2 = cross(e, e1)
     scale = np.where(void, 0.0, np.sqrt(weight / safe))
     v = np.empty((struts.shape[0], 2, 2, 3))
@@ -157,11 +171,11 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     cols = components(x)
     a = [xd[t1] - xd[t0] for xd in cols]
     b = [xd[t2] - xd[t0] for xd in cols]
-    la = np.maximum(np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), 1e-150)
-    lb = np.maximum(np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]), 1e-150)
+    la = np.maximum(norm(a), 1e-150)
+    lb = np.maximum(norm(b), 1e-150)
     ea = [ad / la for ad in a]
     eb = [bd / lb for bd in b]
-    c = (ea[0] * eb[0] + ea[2] * eb[2]) + ea[1] * eb[1]
+    c = dot(ea, eb)
     n0, n1, n2 = cross(ea, eb)
     s = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
     theta = np.arctan2(s, c)

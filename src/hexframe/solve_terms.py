@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .envelope import components, cross
+from .envelope import components, cross, dot, norm
 from .envelope import length_curvature as env_length_curvature
 from .metrics import node_struts
 
@@ -50,9 +50,8 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     """
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
     on_surface = not np.any(h)
-    # component arrays rather than (n, 3) rows, np.cross and np.linalg.norm: the same operations bit for bit (the
-    # norm summed (x + y) + z as np.linalg.norm sums, the projections (x + z) + y as np.einsum did), in half
-    # the time on the thesis case
+    # component arrays rather than (n, 3) rows, np.cross, np.linalg.norm and np.einsum: the same operations bit
+    # for bit (envelope.norm and envelope.dot sum as those did), in half the time on the thesis case
     if not derivatives or on_surface:  # the same operations as below, so the same bits as with derivatives
         s, su, sv = surface.first_derivatives(u, v, clamp=True)
         nrm, _ = _unit_normal(components(su), components(sv))
@@ -63,8 +62,7 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     nrm, ln = _unit_normal(c_u, c_v)
     n_u = [a + b for a, b in zip(cross(c_uu, c_v), cross(c_u, c_uv), strict=True)]
     n_v = [a + b for a, b in zip(cross(c_uv, c_v), cross(c_u, c_vv), strict=True)]
-    p_u = (nrm[0] * n_u[0] + nrm[2] * n_u[2]) + nrm[1] * n_u[1]
-    p_v = (nrm[0] * n_v[0] + nrm[2] * n_v[2]) + nrm[1] * n_v[1]
+    p_u, p_v = dot(nrm, n_u), dot(nrm, n_v)
     x = np.empty_like(s)
     dx = np.empty(s.shape + (3,))
     for k in range(3):
@@ -78,7 +76,7 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
 def _unit_normal(c_u: list[np.ndarray], c_v: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
     """``Su x Sv / |Su x Sv|`` as component arrays, and ``|Su x Sv|`` (n,)."""
     nn = cross(c_u, c_v)
-    ln = np.sqrt((nn[0] * nn[0] + nn[1] * nn[1]) + nn[2] * nn[2])
+    ln = norm(nn)
     return [c / ln for c in nn], ln
 
 
@@ -163,14 +161,13 @@ def _angles(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
     """Every node angle theta (a,) with the unit struts, their lengths and cosines it was computed from."""
     i, j, k = t.triples[:, 0], t.triples[:, 1], t.triples[:, 2]
     # component arrays gathered from contiguous columns rather than (a, 3) rows: the same operations bit for bit
-    # (norms summed (x + y) + z as np.linalg.norm sums, the cosine (x + z) + y as np.einsum did)
+    # (envelope.norm and envelope.dot sum as np.linalg.norm and np.einsum did)
     cols = components(x)
     d1 = [xk[j] - xk[i] for xk in cols]
     d2 = [xk[k] - xk[i] for xk in cols]
-    l1 = np.maximum(np.sqrt((d1[0] * d1[0] + d1[1] * d1[1]) + d1[2] * d1[2]), 1e-300)
-    l2 = np.maximum(np.sqrt((d2[0] * d2[0] + d2[1] * d2[1]) + d2[2] * d2[2]), 1e-300)
+    l1, l2 = np.maximum(norm(d1), 1e-300), np.maximum(norm(d2), 1e-300)
     u1, u2 = [dk / l1 for dk in d1], [dk / l2 for dk in d2]
-    c = np.clip((u1[0] * u2[0] + u1[2] * u2[2]) + u1[1] * u2[1], -1.0, 1.0)
+    c = np.clip(dot(u1, u2), -1.0, 1.0)
     return np.arccos(c), np.column_stack(u1), np.column_stack(u2), l1, l2, c
 
 
@@ -233,16 +230,16 @@ def turn_values(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
     node angle of 160. With node angles in [60, 165] degrees, |tau| of a planar cell's corner is at least
     sin 15 degrees, so a corner cannot turn reflex without first leaving the angle envelope."""
     p, c, n = t.corners[:, 0], t.corners[:, 1], t.corners[:, 2]
-    # component arrays gathered from contiguous columns rather than (6c, 3) rows, np.cross and np.linalg.norm:
-    # the same operations bit for bit (norms summed (x + y) + z, the product with the axis (x + z) + y, as
-    # np.linalg.norm and np.einsum sum them), in 0.25-0.3x the time
+    # component arrays gathered from contiguous columns rather than (6c, 3) rows, np.cross, np.linalg.norm and
+    # np.einsum: the same operations bit for bit (envelope.norm and envelope.dot sum as those did), in 0.25-0.3x
+    # the time
     cols = components(x)
     a = [xk[c] - xk[p] for xk in cols]
     b = [xk[n] - xk[c] for xk in cols]
-    l1 = np.maximum(np.sqrt((a[0] * a[0] + a[1] * a[1]) + a[2] * a[2]), 1e-150)  # 1e-150: the product stays a
-    l2 = np.maximum(np.sqrt((b[0] * b[0] + b[1] * b[1]) + b[2] * b[2]), 1e-150)  # positive double
+    # 1e-150: the product stays a positive double
+    l1, l2 = np.maximum(norm(a), 1e-150), np.maximum(norm(b), 1e-150)
     cr, ax = cross(a, b), t.axes.T
-    tau = ((cr[0] * ax[0] + cr[2] * ax[2]) + cr[1] * ax[1]) / (l1 * l2)
+    tau = dot(cr, ax) / (l1 * l2)
     return tau, np.column_stack(a), np.column_stack(b), l1, l2
 
 
