@@ -133,7 +133,7 @@ def test_chain_to_uv_is_the_chain_rule_per_row():
     np.testing.assert_allclose(out, expected, rtol=1e-14, atol=1e-14)
 
 
-def test_component_helpers_give_numpys_bits():
+def test_component_helpers_match_numpy():
     """cross, dot and norm on component arrays against numpy on rows: cross is the same elementwise operations
     (so the same bits everywhere); dot and norm sum in the order this machine's numpy sums (equal to round-off
     wherever numpy's own order differs)."""

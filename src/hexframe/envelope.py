@@ -176,8 +176,7 @@ def angle_terms(x: np.ndarray, triplets: np.ndarray, gradients: bool = True) -> 
     ea = [ad / la for ad in a]
     eb = [bd / lb for bd in b]
     c = dot(ea, eb)
-    n0, n1, n2 = cross(ea, eb)
-    s = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)  # accurate near 0 and pi, where sqrt(1 - c^2) is not
+    s = norm(cross(ea, eb))  # accurate near 0 and pi, where sqrt(1 - c^2) is not
     theta = np.arctan2(s, c)
     if not gradients:
         return theta, None
@@ -248,12 +247,11 @@ def chain_to_uv(grad: np.ndarray, nodes: np.ndarray, su: np.ndarray, sv: np.ndar
     ``su``, ``sv`` (n, 3) are the surface's first derivatives at every node; ``nodes`` (k, t) the node ids.
     """
     # component arrays rather than an einsum over gathered (k, t, 3) rows: 0.25x the time on the thesis case,
-    # 0.7x at 1e5 nodes (where the gathers are bound by memory), and the dot product summed in the order
-    # np.einsum summed it, (x + z) + y: the same bits
+    # 0.7x at 1e5 nodes (where the gathers are bound by memory), and dot sums as the einsum did: the same bits
     out = np.empty(nodes.shape + (2,))
-    g0, g1, g2 = grad[..., 0], grad[..., 1], grad[..., 2]
+    g = [grad[..., 0], grad[..., 1], grad[..., 2]]
     for j, s in enumerate((su, sv)):
-        out[..., j] = (g0 * s[:, 0][nodes] + g2 * s[:, 2][nodes]) + g1 * s[:, 1][nodes]
+        out[..., j] = dot(g, [s[:, k][nodes] for k in range(3)])
     return out
 
 
