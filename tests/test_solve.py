@@ -85,11 +85,12 @@ def test_turn_values_tell_a_reflex_corner():
 
 
 def test_a_folded_cell_restarts_the_passes_with_convex_cells(thesis):
-    """Hex 20 x 20 cells of the thesis surface, K = 1, free boundary: the first pass ends with every strut at
+    """Hex 24 x 24 cells of the thesis surface, K = 1, free boundary: the first pass ends with every strut at
     the length and the nodes on the surface, but one cell folded over (self-intersecting; its node angles all
     inside the envelope). Measured before: seven passes, all failing so. The second pass, from the input with
-    every cell corner held convex, meets the tolerance and the envelope on the surface (4.4e-10 mm)."""
-    f = hf.tessellate(thesis, cells=(20, 20))
+    every cell corner held convex, meets the tolerance and the envelope on the surface (5.3e-10 mm). (Hex 20 x 20,
+    this test's frame until session 26, now meets them in its first pass.)"""
+    f = hf.tessellate(thesis, cells=(24, 24))
     # from the grid itself (by default K = 1 free starts from the relaxation: see the test below)
     first = hf.rationalize(f, thesis, lengths=1, tol=0.1, boundary="free", restarts=0, relaxed_start=False).report
     assert first["convex_cells_from_pass"] is None and not first["converged"]

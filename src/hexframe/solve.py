@@ -257,7 +257,10 @@ _WIDEN_ABOVE = 10.0
 _STAGE_FTOL = 1e-10  # a stage stops when an iteration lowers its cost by less than this fraction (unless given)
 DEFAULT_SCHEDULE = (
     # (length weight, angle weight, on surface, share of max_iter[, ftol, default 1e-10])
-    (0.01, 50.0, True, 0.2),
+    # the soft first stage also crawls once its cost has fallen ~2,000-fold (thesis K = 3 slide: 63.7 -> 0.033 in
+    # 18 iterations, then 0.033 -> 0.013 in 32 more, to its iteration cap); stopped at 0.1 % as the next one:
+    # 29 frames (docs/rationalize.md, session 26) 5,423 -> 4,867 iterations, every one converged as before
+    (0.01, 50.0, True, 0.2, 1e-3),
     # the on-surface fit at full length weight crawls in plateaus (dynamic assignment) once it has done its job;
     # stopping it at a relative decrease of 0.1 %: thesis K = 3 slide 154 -> 124 iterations, K = 2 slide 7 -> 3
     # passes (deviation max 1.5 -> 0.96 mm), K = 1 free from the raw grid deviation max 7.6 -> 3.8 mm
