@@ -17,7 +17,7 @@ import scipy.sparse as sp
 
 import cached_relaxation
 import hexframe as hf
-from common import emit, peak_rss_mb, quick, reference_note
+from common import emit, median_time, peak_rss_mb, quick, reference_note, runs_note
 from hexframe import pardiso
 from hexframe import solve as hs
 from hexframe.optim import LDL, Cholesky
@@ -140,15 +140,17 @@ def _kernels(srf, frame) -> None:
 
 
 def _thesis_k3(srf, frame, label: str, include_tessellation: bool) -> None:
-    """Time K=3 slide on the thesis case from ``frame`` (plus tessellating it, for the end-to-end figure)."""
-    t0 = time.perf_counter()
-    if include_tessellation:
-        frame = hf.tessellate(srf, layout="thesis", num=50)
-    rep = hf.rationalize(frame, srf, lengths=3, tol=0.1, boundary="slide").report
-    t = time.perf_counter() - t0
+    """Time K=3 slide on the thesis case from ``frame`` (plus tessellating it, for the end-to-end figure): the
+    median of three runs."""
+
+    def run():
+        start = hf.tessellate(srf, layout="thesis", num=50) if include_tessellation else frame
+        return hf.rationalize(start, srf, lengths=3, tol=0.1, boundary="slide").report
+
+    t, times, rep = median_time(run)
     emit("rationalize", f"thesis num=50, K=3 slide, {label}", t, "s", "<= 2 s",
          reference_note(f"converged={rep['converged']}, {rep['iterations']} it, deviation max "
-                        f"{rep['deviation_max']:.3g} mm"), t <= 2.0)
+                        f"{rep['deviation_max']:.3g} mm; {runs_note(times)}"), t <= 2.0)
 
 
 def _tightening(srf) -> None:

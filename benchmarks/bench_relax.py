@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 import hexframe as hf
-from common import emit, peak_rss_mb, quick, reference_note
+from common import emit, median_time, peak_rss_mb, quick, reference_note, runs_note
 from hexframe import optim
 from hexframe.interior import IPSettings, interior_point
 
@@ -47,13 +47,11 @@ def _thesis_case(srf) -> None:
          rep["before"]["variations"])
     emit("relax", "thesis method, thesis case: time", t, "s", "", reference_note(), None)
     for boundary, std_bar, var_bar in (("fixed", 3.0, 200), ("slide", 1.0, 80), ("free", None, None)):
-        t0 = time.perf_counter()
-        res = hf.relax(frame, srf, method="equalize", boundary=boundary)
-        t = time.perf_counter() - t0
+        t, times, res = median_time(lambda b=boundary: hf.relax(frame, srf, method="equalize", boundary=b))
         after = res.report["after"]
         ok = res.report["envelope_ok"]
         emit("relax", f"equalize/{boundary}, thesis case: time ({res.report['iterations']} iterations)", t, "s",
-             "<= 1 s", reference_note(), t <= 1.0)
+             "<= 1 s", reference_note(runs_note(times)), t <= 1.0)
         emit("relax", f"equalize/{boundary}, thesis case: strut-length std", after["std"], "mm",
              "" if std_bar is None else f"<= {std_bar} mm", f"start {res.report['before']['std']:.2f} mm",
              None if std_bar is None else (after["std"] <= std_bar and ok))

@@ -36,6 +36,23 @@ def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
     return best, out
 
 
+def median_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, list[float], Any]:
+    """Median wall time of ``repeat`` calls (s), every call's time, and the last call's result: for the rows
+    whose bars a single run of about a second decides, since single runs on the benchmark machine spread by
+    up to 40 % within minutes (the median of three is not moved by one slow or one fast run)."""
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), times, out
+
+
+def runs_note(times: list[float]) -> str:
+    """The runs behind a :func:`median_time` value, for the reference column."""
+    return f"median of {len(times)} runs ({', '.join(f'{t:.3f}' for t in times)} s)"
+
+
 def peak_rss_mb() -> float:
     """Peak resident memory of this process so far, MB (Linux reports KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
