@@ -209,7 +209,7 @@ def interior_point(
         normal = gram.values(blocks, weights)
         # damping: J^T J's diagonal (Sigma's would stall the tangential steps), and the barrier's for the
         # variables no residual touches (without any, their steps have no scale)
-        d_res, d_bar = gram.diagonals(blocks, weights)[:2]
+        d_res, d_bar = gram.diagonals(blocks[:2], weights[:2])  # J's and A's (not the curvature's)
         floor = 1e-12 * max(d_res.max(initial=0.0), 1.0)
         d_res = np.maximum(np.where(d_res > floor, d_res, d_bar), floor)
         solved = None

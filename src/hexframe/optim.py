@@ -338,6 +338,9 @@ class GramMatrix:
         :meth:`matches` and :meth:`values` read."""
         out = []
         for b in blocks:
+            if sp.isspmatrix_csr(b) and b.has_canonical_format:  # as it is (a new object would re-check it)
+                out.append(b)
+                continue
             b = sp.csr_matrix(b)
             if not b.has_canonical_format:
                 b = b.copy()
@@ -385,9 +388,9 @@ class GramMatrix:
 
     def diagonals(self, blocks: list[sp.spmatrix], weights: list[np.ndarray | None]) -> list[np.ndarray]:
         """Each block's own part of the diagonal, diag(M_b^T diag(w_b) M_b) (n,) per block (same arguments as
-        :meth:`values`)."""
+        :meth:`values`, or their first few blocks)."""
         return [np.bincount(b.indices, b.data ** 2 if w is None else b.data ** 2 * w[rows], minlength=self.n)
-                for b, w, rows in zip(blocks, weights, self._rows, strict=True)]
+                for b, w, rows in zip(blocks, weights, self._rows[:len(blocks)], strict=True)]
 
     def matrix(self, data: np.ndarray) -> sp.csc_matrix:
         """The upper triangle (n, n) with these stored entries."""
