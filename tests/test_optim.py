@@ -49,6 +49,25 @@ def test_linear_solvers_agree(tail):
     np.testing.assert_allclose(out["cholmod"].x, out["lu"].x, atol=1e-10)
 
 
+def test_a_lazy_jacobian_gives_the_same_path_and_is_made_only_for_accepted_steps():
+    """``fun`` may return the Jacobian as a function: the LM then makes it only for the trials it accepts, and
+    follows the same path, bit for bit (from this start 4 of its 6 trials are refused)."""
+    fun, z0 = _chain()
+    made = []
+
+    def lazy(z):
+        r, jac = fun(z)
+        return r, lambda: made.append(1) or jac
+
+    trials = []
+    cfg = LMSettings(max_iter=30, lam0=1e-12)
+    eager = levenberg_marquardt(lambda z: trials.append(1) or fun(z), z0 * 3.0, settings=cfg)
+    res = levenberg_marquardt(lazy, z0 * 3.0, settings=cfg)
+    assert np.array_equal(res.x, eager.x) and res.history == eager.history
+    assert len(made) == res.iterations + 1  # the start and each accepted step
+    assert len(trials) > len(made)  # refused trials asked for residuals only
+
+
 def test_bounds_hold():
     fun, z0 = _chain()
     lower = np.full(z0.size, -np.inf)

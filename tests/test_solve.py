@@ -39,6 +39,36 @@ def test_jacobians_match_finite_differences(thesis):
     assert check_jacobian(fun, z, h=1e-7) <= 1e-8 * scale
 
 
+@pytest.mark.parametrize("on_surface", [True, False])
+def test_the_stage_function_makes_the_eager_residuals_and_jacobian(thesis, on_surface):
+    """The LM stages' function returns the residuals at once and the Jacobian as a function (made only for
+    accepted steps): the same bits as assembling every block at once, with node angles and corner turns
+    active, on the surface (points alone, then the derivatives) and off it."""
+    from hexframe import solve as hs
+    f = hf.tessellate(thesis, cells=(3, 3))
+    n, m = f.n_nodes, f.n_struts
+    rng = np.random.default_rng(2)
+    uv = 0.5 + 0.9 * (f.uv - 0.5) + rng.normal(0, 1e-3, (n, 2))
+    h = np.zeros(n) if on_surface else rng.normal(0, 5, n)
+    z = np.concatenate([np.column_stack([uv, h]).ravel(), [100.0, 200.0]])
+    assign = rng.integers(0, 2, m)
+    corners = hf.envelope.corner_triplets(f.cells)
+    axes = np.repeat(thesis.normal(uv[f.cells].mean(axis=1)[:, 0], uv[f.cells].mean(axis=1)[:, 1]), 6, axis=0)
+    terms = st.Terms(n, f.struts, st.angle_triples(n, f.struts), 2, 1.3, 2.0, 50.0, 1.4, 1.9, corners=corners,
+                     axes=axes / np.linalg.norm(axes, axis=1, keepdims=True), turn_min=0.85)
+    prob = hs._Problem(f, thesis, 2, "free", np.zeros(2, dtype=bool), on_surface)
+    r, jacobian = hs._stage_fun(prob, terms, z, assign)(z[prob.free_idx])
+    x, dx = st.positions(thesis, z[: 3 * n].reshape(n, 3))
+    blocks = [st.closeness(terms, z[: 3 * n].reshape(n, 3)), st.length(terms, x, dx, z[3 * n:], assign),
+              st.angle(terms, x, dx), st.turn(terms, x, dx)]
+    r_eager, j_eager = st.assemble(blocks, prob.free_idx.size, prob.colmap)
+    assert 0 < np.count_nonzero(r[n + m:]) < r.size - n - m  # some hinges active, some not
+    assert np.array_equal(r, r_eager)
+    jac = jacobian()
+    assert np.array_equal(jac.indptr, j_eager.indptr) and np.array_equal(jac.indices, j_eager.indices)
+    assert np.array_equal(jac.data, j_eager.data)
+
+
 def _node_block(surface, n: int, block):
     """``fun(z) -> (r, J)`` of one residual block ``block(x, dx)`` over the (u, v, h) of n nodes (no targets),
     for :func:`check_jacobian`."""

@@ -528,7 +528,8 @@ def levenberg_marquardt(
     Parameters
     ----------
     fun : callable
-        ``fun(x) -> (r, J)`` with r (k,) float and J (k, n) sparse.
+        ``fun(x) -> (r, J)`` with r (k,) float and J (k, n) sparse, or J a callable ``J() -> (k, n) sparse``:
+        then the Jacobian is made only where a trial step is accepted (a refused trial needs r alone).
     x0 : (n,) float, the start (projected onto the bounds)
     lower, upper : (n,) float, optional bounds (use -inf / inf for none)
     settings : LMSettings
@@ -549,6 +550,7 @@ def levenberg_marquardt(
     hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=np.float64)
     x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
     r, jac = fun(x)
+    jac = jac() if callable(jac) else jac
     cost = 0.5 * float(r @ r)
     history = [cost]
     lam = None
@@ -602,7 +604,7 @@ def levenberg_marquardt(
             reason, converged = "no decrease possible (local minimum at working precision)", True
             break
         decrease = cost - cost_new
-        x, r, jac, cost = x_new, r_new, jac_new, cost_new
+        x, r, jac, cost = x_new, r_new, jac_new() if callable(jac_new) else jac_new, cost_new
         history.append(cost)
         if callback is not None:
             callback(it, cost)

@@ -54,14 +54,16 @@ from .solve_lifted import (
 from .solve_terms import (
     Terms,
     angle,
+    angle_split,
     angle_triples,
     angle_values,
     assemble,
     closeness,
     length,
     length_curvature,
+    length_split,
     positions,
-    turn,
+    turn_split,
 )
 
 __all__ = ["Rationalization", "rationalize", "METHODS", "BOUNDARY_MODES", "slide_roles", "immovable_struts",
@@ -315,17 +317,27 @@ def _assign(x: np.ndarray, struts: np.ndarray, targets: np.ndarray) -> np.ndarra
 
 
 def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndarray | None):
-    """Residuals and Jacobian over the free variables; ``assignment=None``: nearest target, re-chosen per call."""
+    """Residuals over the free variables and their Jacobian as a function, made only for the trials the LM
+    accepts (the thesis K = 3 slide case refuses 46 of its 117 trials); ``assignment=None``: nearest target,
+    re-chosen per call."""
     def fun(zr: np.ndarray):
         uvh, tg = prob.split(prob.full(z0, zr))
-        x, dx = positions(prob.surface, uvh)
+        # on the surface the points alone (one spline evaluation); off it the normals need the derivatives anyway
+        x, dx = positions(prob.surface, uvh, derivatives=bool(np.any(uvh[:, 2])))
         a = _assign(x, terms.struts, tg) if assignment is None else assignment
-        blocks = [closeness(terms, uvh), length(terms, x, dx, tg, a)]
+        close = closeness(terms, uvh)
+        halves = [length_split(terms, x, tg, a)]
         if terms.triples.shape[0] and terms.w_angle > 0:
-            blocks.append(angle(terms, x, dx))
+            halves.append(angle_split(terms, x))
         if terms.corners is not None and terms.w_angle > 0:
-            blocks.append(turn(terms, x, dx))
-        return assemble(blocks, prob.free_idx.size, prob.colmap)
+            halves.append(turn_split(terms, x))
+
+        def jacobian():
+            d = positions(prob.surface, uvh)[1] if dx is None else dx
+            blocks = [close] + [(r, *rows_cols_vals(d)) for r, rows_cols_vals in halves]
+            return assemble(blocks, prob.free_idx.size, prob.colmap)[1]
+
+        return np.concatenate([close[0]] + [r for r, _ in halves]), jacobian
     return fun
 
 

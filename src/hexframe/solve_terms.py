@@ -20,6 +20,7 @@ Blocks (each returns ``r (k,)`` and the Jacobian's triplets ``rows, cols, vals``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,8 +30,8 @@ from .envelope import components, cross, dot, norm
 from .envelope import length_curvature as env_length_curvature
 from .metrics import node_struts
 
-__all__ = ["Terms", "positions", "closeness", "movement", "length", "length_curvature", "angle", "angle_values",
-           "angle_triples", "turn", "turn_values", "assemble"]
+__all__ = ["Terms", "positions", "closeness", "movement", "length", "length_split", "length_curvature", "angle",
+           "angle_split", "angle_values", "angle_triples", "turn", "turn_split", "turn_values", "assemble"]
 
 
 def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
@@ -40,8 +41,9 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     ----------
     surface : NurbsSurface
     uvh : (n, 3) float, foot parameters and normal offset (surface units)
-    derivatives : bool, False for the positions alone (from the surface's first derivatives; dx is None). With
-        every h = 0 the derivatives too need only the first derivatives (the normal's enter dx times h)
+    derivatives : bool, False for the positions alone (dx is None): with every h = 0 the surface's points, else
+        from its first derivatives (the normal). With every h = 0 the derivatives too need only the first
+        derivatives (the normal's enter dx times h)
 
     Returns
     -------
@@ -50,6 +52,8 @@ def positions(surface, uvh: np.ndarray, derivatives: bool = True) -> tuple[np.nd
     """
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
     on_surface = not np.any(h)
+    if not derivatives and on_surface:  # S + 0 N: the points, one spline evaluation instead of three
+        return surface.evaluate(u, v, clamp=True), None
     # component arrays rather than (n, 3) rows, np.cross, np.linalg.norm and np.einsum: the same operations bit
     # for bit (envelope.norm and envelope.dot sum as those did), in half the time on the thesis case
     if not derivatives or on_surface:  # the same operations as below, so the same bits as with derivatives
@@ -142,19 +146,30 @@ def movement(x: np.ndarray, dx: np.ndarray, anchor: np.ndarray, weight: float) -
 def length(t: Terms, x: np.ndarray, dx: np.ndarray, targets: np.ndarray, assignment: np.ndarray
            ) -> tuple[np.ndarray, ...]:
     """``w_L (L_s - t_{c(s)})`` for every strut: (m,) and its Jacobian."""
+    r, jacobian = length_split(t, x, targets, assignment)
+    return (r, *jacobian(dx))
+
+
+def length_split(t: Terms, x: np.ndarray, targets: np.ndarray, assignment: np.ndarray
+                 ) -> tuple[np.ndarray, Callable[[np.ndarray], tuple[np.ndarray, ...]]]:
+    """:func:`length`'s residuals (m,), and a function of ``dx`` (n, 3, 3) for its Jacobian triplets (what the
+    residuals were computed from is kept, not recomputed)."""
     a, b = t.struts[:, 0], t.struts[:, 1]
     d = x[b] - x[a]
     ln = np.linalg.norm(d, axis=1)
     e = d / np.maximum(ln, 1e-300)[:, None]
     w = t.w_length
-    r = w * (ln - targets[assignment])
-    ga = -w * np.einsum("si,sij->sj", e, dx[a])  # (m, 3) d r / d(u, v, h)_a
-    gb = w * np.einsum("si,sij->sj", e, dx[b])
-    m = a.size
-    rows = np.repeat(np.arange(m), 7)
-    cols = np.column_stack([_node_cols(a), _node_cols(b), 3 * t.n + assignment])
-    vals = np.column_stack([ga, gb, np.full(m, -w)])
-    return r, rows, cols.ravel(), vals.ravel()
+
+    def jacobian(dx: np.ndarray) -> tuple[np.ndarray, ...]:
+        ga = -w * np.einsum("si,sij->sj", e, dx[a])  # (m, 3) d r / d(u, v, h)_a
+        gb = w * np.einsum("si,sij->sj", e, dx[b])
+        m = a.size
+        rows = np.repeat(np.arange(m), 7)
+        cols = np.column_stack([_node_cols(a), _node_cols(b), 3 * t.n + assignment])
+        vals = np.column_stack([ga, gb, np.full(m, -w)])
+        return rows, cols.ravel(), vals.ravel()
+
+    return w * (ln - targets[assignment]), jacobian
 
 
 def _angles(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -206,11 +221,18 @@ def length_curvature(t: Terms, x: np.ndarray, dx: np.ndarray, weight: np.ndarray
 
 def angle(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     """Hinge on each node angle outside ``[lo, hi]``: (a,) and its Jacobian."""
+    r, jacobian = angle_split(t, x)
+    return (r, *jacobian(dx))
+
+
+def angle_split(t: Terms, x: np.ndarray) -> tuple[np.ndarray, Callable[[np.ndarray], tuple[np.ndarray, ...]]]:
+    """:func:`angle`'s residuals (a,), and a function of ``dx`` for its Jacobian triplets (see
+    :func:`length_split`)."""
     parts = _angles(t, x)
     theta = parts[0]
     viol = theta - np.clip(theta, t.angle_lo, t.angle_hi)
     act = np.flatnonzero(viol != 0.0)  # Jacobian rows only where the hinge is active (elsewhere they are zero)
-    return (t.w_angle * viol, *_angle_jacobian(t, dx, act, parts, t.w_angle))
+    return t.w_angle * viol, lambda dx: _angle_jacobian(t, dx, act, parts, t.w_angle)
 
 
 def angle_values(t: Terms, x: np.ndarray, dx: np.ndarray | None) -> tuple[np.ndarray, ...]:
@@ -246,21 +268,31 @@ def turn_values(t: Terms, x: np.ndarray) -> tuple[np.ndarray, ...]:
 def turn(t: Terms, x: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     """Hinge ``w_a max(turn_min - tau, 0)`` on every cell corner (:func:`turn_values`): (6c,) and its Jacobian
     (rows only where the hinge is active)."""
+    r, jacobian = turn_split(t, x)
+    return (r, *jacobian(dx))
+
+
+def turn_split(t: Terms, x: np.ndarray) -> tuple[np.ndarray, Callable[[np.ndarray], tuple[np.ndarray, ...]]]:
+    """:func:`turn`'s residuals (6c,), and a function of ``dx`` for its Jacobian triplets (see
+    :func:`length_split`)."""
     tau, e1, e2, l1, l2 = turn_values(t, x)
     w = t.w_angle
-    r = w * np.maximum(t.turn_min - tau, 0.0)
     act = np.flatnonzero(tau < t.turn_min)
-    e1, e2, l1, l2, ta, ax = e1[act], e2[act], l1[act], l2[act], tau[act], t.axes[act]
-    # d tau / d e1 and d e2, with e1 = x_c - x_p, e2 = x_n - x_c; the residual is -w tau
-    a, b, q = list(e1.T), list(e2.T), list(ax.T)
-    ll, t1, t2 = l1 * l2, ta / l1**2, ta / l2**2
-    g1 = np.column_stack([-w * (ck / ll - t1 * ak) for ck, ak in zip(cross(b, q), a, strict=True)])
-    g2 = np.column_stack([-w * (ck / ll - t2 * bk) for ck, bk in zip(cross(q, a), b, strict=True)])
-    p, c, n = t.corners[act, 0], t.corners[act, 1], t.corners[act, 2]
-    vals = np.column_stack([np.einsum("si,sij->sj", -g1, dx[p]), np.einsum("si,sij->sj", g1 - g2, dx[c]),
-                            np.einsum("si,sij->sj", g2, dx[n])])
-    cols = np.column_stack([_node_cols(p), _node_cols(c), _node_cols(n)])
-    return r, np.repeat(act, 9), cols.ravel(), vals.ravel()
+
+    def jacobian(dx: np.ndarray) -> tuple[np.ndarray, ...]:
+        s1, s2, m1, m2, ta, ax = e1[act], e2[act], l1[act], l2[act], tau[act], t.axes[act]
+        # d tau / d e1 and d e2, with e1 = x_c - x_p, e2 = x_n - x_c; the residual is -w tau
+        a, b, q = list(s1.T), list(s2.T), list(ax.T)
+        ll, t1, t2 = m1 * m2, ta / m1**2, ta / m2**2
+        g1 = np.column_stack([-w * (ck / ll - t1 * ak) for ck, ak in zip(cross(b, q), a, strict=True)])
+        g2 = np.column_stack([-w * (ck / ll - t2 * bk) for ck, bk in zip(cross(q, a), b, strict=True)])
+        p, c, n = t.corners[act, 0], t.corners[act, 1], t.corners[act, 2]
+        vals = np.column_stack([np.einsum("si,sij->sj", -g1, dx[p]), np.einsum("si,sij->sj", g1 - g2, dx[c]),
+                                np.einsum("si,sij->sj", g2, dx[n])])
+        cols = np.column_stack([_node_cols(p), _node_cols(c), _node_cols(n)])
+        return np.repeat(act, 9), cols.ravel(), vals.ravel()
+
+    return w * np.maximum(t.turn_min - tau, 0.0), jacobian
 
 
 def assemble(blocks: list[tuple[np.ndarray, ...]], ncols: int, colmap: np.ndarray | None = None,
