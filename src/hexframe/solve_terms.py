@@ -16,6 +16,10 @@ Blocks (each returns ``r (k,)`` and the Jacobian's triplets ``rows, cols, vals``
   at a 3-strut node, zero inside the envelope ``[lo, hi]`` (a hinge);
 * corner turn ``w_a max(t_min - tau, 0)`` (optional, :func:`turn`) for every cell corner, ``tau`` the sine of
   its turn about the cell's normal: a hinge that keeps the cells convex.
+
+:func:`length_split`, :func:`angle_split` and :func:`turn_split` give a block's residuals from the positions
+alone and its Jacobian triplets later, from the positions' derivatives, for a solver that needs the Jacobian
+only at the points it accepts (the LM stages: ``solve._stage_fun``).
 """
 
 from __future__ import annotations
