@@ -105,7 +105,8 @@ def _kernels(srf, frame) -> None:
     z = np.concatenate([np.column_stack([frame.uv, np.zeros(n)]).ravel(), clus.targets])
     fun = hs._stage_fun(prob, terms, z, None)
     t0 = time.perf_counter()
-    _, jac = fun(z[prob.free_idx])
+    _, jacobian = fun(z[prob.free_idx])
+    jac = jacobian()  # the stages make it only for accepted steps; the LM's iteration needs it
     t_fun = time.perf_counter() - t0
     a = (jac.T @ jac).tocsc()
     ns = a.shape[0] - 3
