@@ -332,7 +332,7 @@ def _stage_fun(prob: _Problem, terms: Terms, z0: np.ndarray, assignment: np.ndar
         if terms.corners is not None and terms.w_angle > 0:
             halves.append(turn_split(terms, x))
 
-        def jacobian():
+        def jacobian():  # on the surface this evaluates the points once more, with their first derivatives
             d = positions(prob.surface, uvh)[1] if dx is None else dx
             blocks = [close] + [(r, *rows_cols_vals(d)) for r, rows_cols_vals in halves]
             return assemble(blocks, prob.free_idx.size, prob.colmap)[1]
