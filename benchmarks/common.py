@@ -26,25 +26,27 @@ from hexframe.allocator import keep_freed_memory
 keep_freed_memory()  # run.py's header says whether it took
 
 
-def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
-    """Best wall time of ``repeat`` calls (s) and the last call's result."""
-    best, out = float("inf"), None
+def _timed(fn: Callable[[], Any], repeat: int) -> tuple[list[float], Any]:
+    """Wall times of ``repeat`` calls of ``fn`` (s) and the last call's result."""
+    times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def best_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
+    """Best wall time of ``repeat`` calls (s) and the last call's result."""
+    times, out = _timed(fn, repeat)
+    return min(times), out
 
 
 def median_time(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, list[float], Any]:
     """Median wall time of ``repeat`` calls (s), every call's time, and the last call's result: for the rows
     whose bars a single run of about a second decides, since single runs on the benchmark machine spread by
     up to 40 % within minutes (the median of three is not moved by one slow or one fast run)."""
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
+    times, out = _timed(fn, repeat)
     return float(np.median(times)), times, out
 
 
